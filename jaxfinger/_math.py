@@ -1,0 +1,61 @@
+"""Gradient-safe elementary functions used by the control laws.
+
+`|x|^a` with `0 < a < 1` has an infinite derivative at `x = 0`, and naive JAX returns NaN
+there (`0 * inf`). The "double where" trick (equinox docs, "NaN discipline") evaluates the power
+only on a safe argument, so both the value and every gradient stay finite.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def safe_abs_pow(x, a):
+    """`|x|^a`, with value 0 and gradient 0 at `x = 0` (finite for every `a > 0`).
+
+    Args:
+      x: array, any shape.
+      a: exponent > 0, broadcastable to `x`.
+
+    Returns:
+      `|x|^a`, same shape as `x`.
+    """
+    ax = jnp.abs(x)
+    # Smallest normal number: below it `ax**(a-1)` can overflow in float32 even though the
+    # value is effectively 0.
+    tiny = jnp.finfo(jnp.result_type(ax)).tiny
+    positive = ax > tiny
+    safe = jnp.where(positive, ax, 1.0)
+    return jnp.where(positive, safe**a, 0.0)
+
+
+def sig(x, a):
+    """`sig(x)^a = |x|^a sign(x)` (paper eq. 16 notation), gradient-safe at 0.
+
+    Args:
+      x: array, any shape.
+      a: exponent > 0.
+
+    Returns:
+      array like `x`.
+    """
+    return safe_abs_pow(x, a) * jnp.sign(x)
+
+
+def smooth_sign(x, width):
+    """`tanh(x / width)` for `width > 0`, the exact `sign(x)` for `width == 0`.
+
+    The boundary-layer width is data (a gain), so it can be annealed during refinement.
+
+    Args:
+      x: array, any shape.
+      width: boundary-layer width >= 0, broadcastable to `x`.
+    """
+    smooth = width > 0
+    safe_width = jnp.where(smooth, width, 1.0)
+    return jnp.where(smooth, jnp.tanh(x / safe_width), jnp.sign(x))
+
+
+def sat(x):
+    """Saturation `clip(x, -1, 1)` (the classical boundary-layer switching function)."""
+    return jnp.clip(x, -1.0, 1.0)

@@ -1,0 +1,150 @@
+"""The controller interface: pure `init` and `step` functions over a gains pytree.
+
+A controller is data plus two pure functions, in the spirit of `optax.GradientTransformation`:
+
+    state = controller.init(gains, nominal, obs0)
+    out, state = controller.step(gains, nominal, state, obs)
+
+Gains are always a function argument (a NamedTuple of arrays), never closed over, so
+`jax.vmap` over a swarm of gains and `jax.grad` with respect to gains just work. `nominal` is
+what the designer knows of the plant (nominal inertia `Jbar`, torque limit, control period).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+class Observation(NamedTuple):
+    """What the controller measures at a control instant."""
+
+    t: jax.Array  # () s
+    q: jax.Array  # (n,) rad, measured link angle
+    qd: jax.Array  # (n,) rad/s, measured link velocity
+    q_ref: jax.Array  # (n,) rad, reference
+    qd_ref: jax.Array  # (n,) rad/s
+    qdd_ref: jax.Array  # (n,) rad/s^2
+
+
+class Nominal(NamedTuple):
+    """The designer's model of the plant."""
+
+    jbar: jax.Array  # (n,) kg m^2, nominal diagonal inertia of eq. (4)
+    torque_limit: jax.Array  # (n,) N m, actuator limit (the controller saturates its output)
+    dt: jax.Array  # () s, control period
+
+
+class ControlOutput(NamedTuple):
+    tau: jax.Array  # (n,) N m, applied (saturated) torque
+    d_hat: jax.Array  # (n,) N m, the controller's estimate of the lumped disturbance d
+    s: jax.Array  # (n,) sliding variable (PID: the tracking error e)
+
+
+class Bound(NamedTuple):
+    """Allowed range of one gain: `lower <(=) g <(=) upper`."""
+
+    lower: float
+    upper: float = math.inf
+    lower_open: bool = False
+    upper_open: bool = True
+
+    def contains(self, value: np.ndarray) -> bool:
+        lo_ok = value > self.lower if self.lower_open else value >= self.lower
+        hi_ok = value < self.upper if self.upper_open else value <= self.upper
+        return bool(np.all(lo_ok & hi_ok))
+
+    def describe(self) -> str:
+        left = "(" if self.lower_open else "["
+        right = ")" if self.upper_open else "]"
+        return f"{left}{self.lower:g}, {self.upper:g}{right}"
+
+
+POSITIVE = Bound(0.0, lower_open=True)
+NONNEGATIVE = Bound(0.0)
+
+
+class SearchRange(NamedTuple):
+    """Default PSO search range of one tuned gain."""
+
+    lower: float
+    upper: float
+    log: bool  # search in log10 space (gains that span decades)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Controller:
+    """A control law: pure functions plus its gains' defaults, bounds and search space.
+
+    Hashable by identity, so it can be a static argument of `jax.jit`.
+    """
+
+    name: str
+    init: Callable[[Any, Nominal, Observation], Any]
+    step: Callable[[Any, Nominal, Any, Observation], tuple[ControlOutput, Any]]
+    default_gains: Any
+    bounds: Mapping[str, Bound]
+    search_space: Mapping[str, SearchRange]
+    description: str = ""
+
+    @property
+    def gains_type(self) -> type:
+        return type(self.default_gains)
+
+    def gains(self, **overrides) -> Any:
+        """Default gains with some replaced, validated: `ctrl.gains(k1=20.0)`."""
+        unknown = set(overrides) - set(self.default_gains._fields)
+        if unknown:
+            raise ValueError(
+                f"unknown gain(s) {sorted(unknown)} for {self.name}; "
+                f"valid gains: {list(self.default_gains._fields)}"
+            )
+        cast = {k: jnp.asarray(v, dtype=float) for k, v in overrides.items()}
+        return self.validate(self.default_gains._replace(**cast))
+
+    def validate(self, gains) -> Any:
+        """Raise ValueError naming the first gain outside its allowed range (concrete only)."""
+        if not isinstance(gains, self.gains_type):
+            raise TypeError(
+                f"{self.name} expects gains of type {self.gains_type.__name__} "
+                f"with fields {list(self.default_gains._fields)}, got {type(gains).__name__}"
+            )
+        for field, value in gains._asdict().items():
+            if isinstance(value, jax.core.Tracer):
+                continue  # inside jit/vmap: bounds are the caller's (e.g. PSO's) business
+            arr = np.asarray(value)
+            if np.any(np.isnan(arr)):
+                raise ValueError(f"{self.name} gain {field} is NaN")
+            bound = self.bounds[field]
+            if not bound.contains(arr):
+                raise ValueError(
+                    f"{self.name} gain {field}={arr.tolist()} is outside its allowed range "
+                    f"{bound.describe()}"
+                )
+        return gains
+
+
+def gains_from_dict(controller: Controller, values: Mapping[str, Any]):
+    """Gains from a mapping of names to numbers (e.g. parsed JSON), validated."""
+    return controller.gains(**dict(values))
+
+
+def gains_to_dict(gains) -> dict[str, Any]:
+    """Gains as plain Python numbers/lists (JSON-ready)."""
+    return {k: np.asarray(v).tolist() for k, v in gains._asdict().items()}
+
+
+def tracking_error(obs: Observation):
+    """`(e, e') = (q_r - q, q_r' - q')` (the paper's convention, Sec. 3.2.1)."""
+    return obs.q_ref - obs.q, obs.qd_ref - obs.qd
+
+
+def saturate(tau, nominal: Nominal):
+    """Actuator saturation `clip(tau, -limit, limit)`."""
+    return jnp.clip(tau, -nominal.torque_limit, nominal.torque_limit)

@@ -1,0 +1,113 @@
+"""NDO-NFTSM: nonsingular fast terminal sliding mode control with disturbance observer.
+
+Corrected laws (PAPER_NOTES.md sec. 1; paper eqs. 16-21), per joint, `e = q_r - q`:
+
+    s    = e + beta sig(e')^gamma,                    1 < gamma < 2             (16)
+    u_eq = Jbar (q_r'' + sig(e')^(2-gamma) / (beta gamma)) + d_hat              (18, corrected)
+    u_ct = Jbar (k1 s + k2 |s|^p sgn_phi(s)),         0 < p < 1                 (20)
+    tau  = sat(u_eq + u_ct)
+
+`sgn_phi(s) = sign(s)` for `phi = 0` (the paper's `sig(s)^p`, the default) and
+`tanh(s / phi)` for a boundary layer `phi > 0`. Closed loop with `d_tilde = d - d_hat`:
+`s' = beta gamma |e'|^(gamma-1) (-k1 s - k2 sig(s)^p + d_tilde / Jbar)`.
+
+`surface="tanh"` is the paper's literal eq. (16), `s = e + beta |e'|^gamma tanh(e')`, with the
+equivalent control the paper derives (eqs. 17-18, i.e. the one of the `sig` surface): `s' = 0`
+is then not exactly enforced on that surface, and an exact one would contain `|e'|^(1-gamma)`,
+unbounded at `e' = 0` (PAPER_NOTES.md sec. 1).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .. import observer
+from .._math import safe_abs_pow, sig, smooth_sign
+from .base import (
+    NONNEGATIVE,
+    POSITIVE,
+    Bound,
+    Controller,
+    ControlOutput,
+    Nominal,
+    Observation,
+    SearchRange,
+    saturate,
+    tracking_error,
+)
+
+
+class NFTSMGains(NamedTuple):
+    """Paper Table 1 (NDO-NFTSM row) unless noted."""
+
+    beta: jax.Array | float = 0.01  # s^gamma/rad^(gamma-1), surface weight
+    gamma: jax.Array | float = 1.5  # surface exponent, 1 < gamma < 2
+    p: jax.Array | float = 0.1  # reaching exponent, 0 < p < 1
+    k1: jax.Array | float = 15.0  # 1/s, linear reaching gain
+    k2: jax.Array | float = 400.0  # terminal reaching gain
+    K: jax.Array | float = 40.205  # 1/s, observer gain
+    phi: jax.Array | float = 0.0  # boundary layer of the reaching term (0: exact sign; ours)
+
+
+BOUNDS = {
+    "beta": POSITIVE,
+    "gamma": Bound(1.0, 2.0, lower_open=True, upper_open=True),
+    "p": Bound(0.0, 1.0, lower_open=True, upper_open=True),
+    "k1": NONNEGATIVE,
+    "k2": NONNEGATIVE,
+    "K": POSITIVE,
+    "phi": NONNEGATIVE,
+}
+
+# The paper tunes beta, k1 and K (Sec. 4). Ranges: ASSUMPTION, a decade or more around Table 1.
+SEARCH_SPACE = {
+    "beta": SearchRange(1e-3, 1.0, log=True),
+    "k1": SearchRange(1.0, 100.0, log=True),
+    "K": SearchRange(5.0, 500.0, log=True),
+}
+
+
+def sliding_surface(gains: NFTSMGains, e, ed, kind: str = "sig"):
+    """Sliding variable `s`, (n,): eq. (16) in the standard (`sig`) or paper (`tanh`) form."""
+    if kind == "tanh":
+        return e + gains.beta * safe_abs_pow(ed, gains.gamma) * jnp.tanh(ed)
+    return e + gains.beta * sig(ed, gains.gamma)
+
+
+def control_law(gains: NFTSMGains, jbar, obs: Observation, d_hat, kind: str = "sig"):
+    """Unsaturated `tau = u_eq + u_ct` (N m, (n,)) and `s`, for a given estimate `d_hat`."""
+    e, ed = tracking_error(obs)
+    s = sliding_surface(gains, e, ed, kind)
+    u_eq = jbar * (obs.qdd_ref + sig(ed, 2.0 - gains.gamma) / (gains.beta * gains.gamma)) + d_hat
+    reaching = gains.k1 * s + gains.k2 * safe_abs_pow(s, gains.p) * smooth_sign(s, gains.phi)
+    return u_eq + jbar * reaching, s
+
+
+def make(surface: str = "sig") -> Controller:
+    if surface not in ("sig", "tanh"):
+        raise ValueError(f"surface must be 'sig' or 'tanh', got {surface!r}")
+    surface_kind = surface
+
+    def init(gains: NFTSMGains, nominal: Nominal, obs: Observation):
+        del gains, nominal
+        return observer.init(obs.qd)
+
+    def step(gains: NFTSMGains, nominal: Nominal, state, obs: Observation):
+        state = observer.update(gains.K, nominal.jbar, state, obs.qd, nominal.dt)
+        tau, s = control_law(gains, nominal.jbar, obs, state.d_hat, surface_kind)
+        tau = saturate(tau, nominal)
+        return ControlOutput(tau, state.d_hat, s), observer.record_torque(state, tau)
+
+    name = "ndo_nftsm" if surface_kind == "sig" else "ndo_nftsm_tanh"
+    return Controller(
+        name=name,
+        init=init,
+        step=step,
+        default_gains=NFTSMGains(),
+        bounds=BOUNDS,
+        search_space=SEARCH_SPACE,
+        description=f"NDO + nonsingular fast terminal SMC ({surface_kind} surface)",
+    )
