@@ -1,0 +1,943 @@
+"""Particle swarm optimisation (PSO) as pure functions over arrays.
+
+Global-best PSO (Kennedy & Eberhart 1995) with a linearly decreasing inertia weight
+(Shi & Eberhart 1998), as used to tune the controller gains in Pei & Cheng 2025, Symmetry
+17(4):560, Sec. 4. For particle ``i`` at iteration ``t`` (0-based) of ``T``::
+
+    w_t   = w_start + (w_end - w_start) * t / (T - 1)
+    v_i  <- w_t v_i + c1 r1 (p_i - x_i) + c2 r2 (g - x_i),   r1, r2 ~ U(0, 1) per coordinate
+    v_i  <- clip(v_i, -v_max, v_max),                        v_max = v_max_frac (upper - lower)
+    x_i  <- x_i + v_i, then the bound handling (reflect, clip or random)
+
+where ``p_i`` is the particle's best position so far and ``g`` the swarm's. The defaults are the
+paper's: ``w`` from 0.9 to 0.4, ``c1 = 0.8``, ``c2 = 0.5``.
+
+The API follows optax / evosax: hyperparameters are data (:class:`PSOParams`), the optimiser
+state is a NamedTuple of arrays (:class:`PSOState`), and the algorithm is three pure functions::
+
+    state = pso.init(key, lower, upper, n_particles, params, n_iterations=T)
+    for _ in range(T):
+        x = pso.ask(state)                     # (n_particles, dim), user (linear) space
+        state = pso.tell(state, jax.vmap(f)(x), params)
+
+:func:`run` does the same in one ``lax.scan``; because it is a pure function of
+``(state, params)`` it can be vmapped over independent swarms (different keys and/or
+hyperparameters), which is what :func:`minimize_batch` does::
+
+    states = jax.vmap(lambda k: pso.init(k, lower, upper, 20, n_iterations=30))(keys)
+    final, history = jax.vmap(lambda s: pso.run(f, s, pso.PSOParams(), 30))(states)
+
+:func:`minimize` is the convenient front end: a host loop around one jitted iteration, with
+stall stopping, a progress line and atomic checkpoints that resume bitwise exactly.
+
+Log-scale search: coordinates flagged in ``scale`` are searched in ``log10`` space, so a gain
+in ``[1e-6, 1]`` is explored uniformly over its six decades. The state (positions, velocities,
+bests) lives in that internal space; :func:`ask` and the results are in the user's linear space.
+
+Reproducibility: a run is a deterministic function of its key. :func:`minimize`, a resumed
+:func:`minimize`, :func:`run` and :func:`minimize_batch` agree bit for bit (on one platform
+and JAX version) because initialisation and iterations are compiled separately in each; fusing
+them into one jitted program may change the last bits of the rounding.
+
+Failed evaluations: non-finite fitness (NaN, +-inf, e.g. a diverged simulation) is treated as
+``+inf``, so it never becomes a personal or global best.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from . import checkpoint
+from . import progress as progress_lib
+
+__all__ = [
+    "BOUNDS_MODES",
+    "PSOParams",
+    "PSOState",
+    "PSOHistory",
+    "PSOResult",
+    "DEFAULT_PARAMS",
+    "init",
+    "ask",
+    "tell",
+    "best_position",
+    "run",
+    "minimize",
+    "minimize_batch",
+]
+
+Array = jax.Array
+
+#: Bound-handling modes accepted by :func:`tell`, :func:`run` and :func:`minimize`.
+#: ``"reflect"`` (default): a coordinate that leaves ``[lower, upper]`` is mirrored back at the
+#: wall and its velocity changes sign, so the particle keeps its speed but moves inward (no
+#: pile-up of particles on the walls, unlike clipping). ``"clip"``: the coordinate is set to the
+#: nearest bound and its velocity to zero (absorbing wall). ``"random"``: the coordinate is
+#: re-sampled uniformly in the (internal) range and its velocity set to zero.
+BOUNDS_MODES = ("reflect", "clip", "random")
+
+_CHECKPOINT_FORMAT = "jaxfinger.pso/1"
+
+
+class PSOParams(NamedTuple):
+    """PSO hyperparameters (data, so they can be traced, vmapped and checkpointed).
+
+    Every field is a scalar, or under :func:`jax.vmap` / :func:`minimize_batch` an array with
+    one value per swarm.
+
+    Attributes:
+        w_start: inertia weight at the first iteration, in ``[0, 1.2]``.
+        w_end: inertia weight at the last iteration, in ``[0, 1.2]``; the weight moves linearly
+            from ``w_start`` to ``w_end`` over the state's ``n_iterations``.
+        c1: cognitive coefficient (pull to the particle's own best), ``>= 0``.
+        c2: social coefficient (pull to the swarm's best), ``>= 0``.
+        v_max_frac: velocity clamp per coordinate as a fraction of the (internal) search range
+            ``upper - lower``; ``> 0``, ``inf`` disables clamping. 0.2 keeps a particle from
+            crossing the domain in fewer than five iterations, which stops the early, high-
+            inertia iterations from just bouncing between the walls.
+    """
+
+    w_start: float | Array = 0.9
+    w_end: float | Array = 0.4
+    c1: float | Array = 0.8
+    c2: float | Array = 0.5
+    v_max_frac: float | Array = 0.2
+
+
+#: The paper's hyperparameters (an immutable NamedTuple, safe as a default argument).
+DEFAULT_PARAMS = PSOParams()
+
+
+class PSOState(NamedTuple):
+    """State of one swarm. Positions and velocities are in the internal search space.
+
+    ``n`` is the number of particles, ``dim`` the number of coordinates; ``float`` is the
+    dtype of ``lower``/``upper`` (float64 with ``jax_enable_x64``).
+    """
+
+    position: Array  # (n, dim) float: current positions (log10 where `scale`)
+    velocity: Array  # (n, dim) float: velocities, internal units per iteration
+    best_position: Array  # (n, dim) float: personal best positions, internal space
+    best_fitness: Array  # (n,) float: personal best fitness; +inf until a finite one is seen
+    global_best_position: Array  # (dim,) float: swarm best position, internal space
+    global_best_fitness: Array  # () float: swarm best fitness; +inf until a finite one is seen
+    lower: Array  # (dim,) float: lower bounds, user (linear) space
+    upper: Array  # (dim,) float: upper bounds, user (linear) space
+    scale: Array  # (dim,) bool: True where the coordinate is searched in log10 space
+    key: Array  # PRNG key (raw uint32 (2,) or typed ()), split on every tell
+    iteration: Array  # () int32: number of tells so far
+    n_iterations: Array  # () int32: horizon of the inertia schedule (total iterations planned)
+
+
+class PSOHistory(NamedTuple):
+    """Per-iteration record (leading axis: iterations), all in user (linear) space."""
+
+    best_fitness: Array  # (n_iter,) float: global best fitness after each iteration
+    mean_fitness: Array  # (n_iter,) float: mean finite fitness of the swarm evaluated (NaN: none)
+    best_position: Array  # (n_iter, dim) float: global best position after each iteration
+    positions: Array  # (n_iter, n, dim) float: positions evaluated at each iteration
+
+
+class PSOResult(NamedTuple):
+    """Result of :func:`minimize` (or, with a leading swarm axis, :func:`minimize_batch`).
+
+    Attributes:
+        best_position: (dim,) best position found, user space.
+        best_fitness: () its fitness (``inf`` if no evaluation was finite).
+        history: :class:`PSOHistory` over the ``n_iterations_run`` iterations.
+        state: final :class:`PSOState` (continue with :func:`tell` or :func:`run`).
+        n_iterations_run: iterations run in total (including any resumed from a checkpoint).
+        stopped_early: True if stall stopping (``ftol``) ended the run.
+        compile_time_s: seconds spent tracing and compiling the iteration (~0 when cached).
+        run_time_s: seconds spent iterating (excluding compilation).
+    """
+
+    best_position: Array
+    best_fitness: Array
+    history: PSOHistory
+    state: PSOState
+    n_iterations_run: int
+    stopped_early: bool
+    compile_time_s: float
+    run_time_s: float
+
+
+# ----------------------------------------------------------------------------------------------
+# Validation (only on concrete values: under jit/vmap the checks were done by the caller).
+
+
+def _is_concrete(x: Any) -> bool:
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(x))
+
+
+def _check_positive_int(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def _check_bounds_mode(bounds: str) -> None:
+    if bounds not in BOUNDS_MODES:
+        raise ValueError(f"bounds must be one of {BOUNDS_MODES}, got {bounds!r}")
+
+
+def _check_params(params: PSOParams) -> None:
+    if not isinstance(params, PSOParams):
+        raise ValueError(f"params must be a PSOParams, got {type(params).__name__}")
+    if not _is_concrete(params):
+        return
+    ranges = {
+        "w_start": (0.0, 1.2, "in [0, 1.2]"),
+        "w_end": (0.0, 1.2, "in [0, 1.2]"),
+        "c1": (0.0, np.inf, ">= 0"),
+        "c2": (0.0, np.inf, ">= 0"),
+    }
+    for name, (lo, hi, text) in ranges.items():
+        v = np.asarray(getattr(params, name), dtype=float)
+        if not (np.all(v >= lo) and np.all(v <= hi)):
+            raise ValueError(f"PSOParams.{name} must be {text}, got {v}")
+    v = np.asarray(params.v_max_frac, dtype=float)
+    if not np.all(v > 0):
+        raise ValueError(f"PSOParams.v_max_frac must be > 0 (inf disables clamping), got {v}")
+
+
+def _prepare_bounds(lower, upper, scale) -> tuple[Array, Array, Array]:
+    """Converts and validates bounds; returns ``lower, upper`` (dim,) float, ``scale`` bool."""
+    lower = jnp.asarray(lower)
+    upper = jnp.asarray(upper)
+    dtype = jnp.result_type(lower.dtype, upper.dtype, float)
+    if lower.ndim > 1 or upper.ndim > 1:
+        raise ValueError(
+            f"lower and upper must be scalars or 1-D (dim,) arrays, got shapes {lower.shape} "
+            f"and {upper.shape}"
+        )
+    try:
+        lower, upper = jnp.broadcast_arrays(jnp.atleast_1d(lower), jnp.atleast_1d(upper))
+    except ValueError:
+        raise ValueError(
+            f"lower and upper must have the same shape (dim,), got {lower.shape} and {upper.shape}"
+        ) from None
+    lower = lower.astype(dtype)
+    upper = upper.astype(dtype)
+    dim = lower.shape[0]
+    if scale is None:
+        scale = jnp.zeros((dim,), dtype=bool)
+    else:
+        scale = jnp.asarray(scale)
+        if scale.dtype != bool or scale.ndim > 1 or scale.size not in (1, dim):
+            raise ValueError(
+                f"scale must be a boolean array of shape ({dim},) (True: log10 search), got "
+                f"dtype {scale.dtype} shape {scale.shape}"
+            )
+        scale = jnp.broadcast_to(scale, (dim,))
+    if _is_concrete((lower, upper, scale)):
+        lo, hi, sc = np.asarray(lower), np.asarray(upper), np.asarray(scale)
+        for i in range(dim):
+            if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
+                raise ValueError(
+                    f"lower and upper must be finite; lower[{i}] = {lo[i]}, upper[{i}] = {hi[i]}"
+                )
+            if not lo[i] < hi[i]:
+                raise ValueError(
+                    f"lower must be < upper elementwise; lower[{i}] = {lo[i]} >= "
+                    f"upper[{i}] = {hi[i]}"
+                )
+            if sc[i] and not lo[i] > 0:
+                raise ValueError(
+                    f"scale[{i}] is True (log10 search) but lower[{i}] = {lo[i]} is not > 0; "
+                    "log-scale coordinates need 0 < lower < upper"
+                )
+    return lower, upper, scale
+
+
+# ----------------------------------------------------------------------------------------------
+# Spaces.
+
+
+def _to_internal(x: Array, scale: Array) -> Array:
+    # Double where: log10 never sees the (possibly <= 0) linear coordinates it does not use.
+    safe = jnp.where(scale, x, 1.0)
+    return jnp.where(scale, jnp.log10(safe), x)
+
+
+def _to_user(z: Array, scale: Array, lower: Array, upper: Array) -> Array:
+    safe = jnp.where(scale, z, 0.0)
+    x = jnp.where(scale, jnp.power(10.0, safe).astype(z.dtype), z)
+    # 10**log10(b) can miss b by an ulp; clipping keeps every evaluated point inside the box.
+    return jnp.clip(x, lower, upper)
+
+
+def _internal_bounds(state: PSOState) -> tuple[Array, Array]:
+    return _to_internal(state.lower, state.scale), _to_internal(state.upper, state.scale)
+
+
+# ----------------------------------------------------------------------------------------------
+# init / ask / tell.
+
+
+def init(
+    key: Array,
+    lower: Any,
+    upper: Any,
+    n_particles: int,
+    params: PSOParams = DEFAULT_PARAMS,
+    scale: Any = None,
+    *,
+    n_iterations: int = 30,
+) -> PSOState:
+    """Initialises a swarm uniformly in the box (log-uniformly on log-scale coordinates).
+
+    Args:
+        key: PRNG key (``jax.random.key`` or ``jax.random.PRNGKey``).
+        lower: (dim,) lower bounds, user space (a scalar is broadcast against ``upper``).
+        upper: (dim,) upper bounds, ``lower < upper`` elementwise.
+        n_particles: number of particles ``n >= 1`` (static).
+        params: hyperparameters; ``v_max_frac`` sets the initial velocities, uniform in
+            ``[-v_max, v_max]`` (capped at the range).
+        scale: optional (dim,) bool; True searches that coordinate in log10 space (its bounds
+            must then be > 0).
+        n_iterations: total iterations planned; the inertia weight decreases linearly over
+            them. Stored in the state so that a resumed run keeps the same schedule.
+
+    Returns:
+        The initial :class:`PSOState` (iteration 0, bests at +inf).
+
+    Raises:
+        ValueError: on invalid ``n_particles``, ``n_iterations``, bounds, scale or params.
+    """
+    n = _check_positive_int("n_particles", n_particles)
+    n_iterations = _check_positive_int("n_iterations", n_iterations)
+    _check_params(params)
+    lower, upper, scale = _prepare_bounds(lower, upper, scale)
+    return _init(key, lower, upper, scale, params, n_iterations, n_particles=n)
+
+
+# Always compiled (also when called eagerly) so that every path initialises bit for bit alike:
+# eager op-by-op execution rounds `lo + u * (hi - lo)` differently from XLA's fused code.
+# n_iterations is traced (it only fills a state field): one compilation serves every budget.
+@partial(jax.jit, static_argnames=("n_particles",))
+def _init(key, lower, upper, scale, params, n_iterations, *, n_particles) -> PSOState:
+    n = n_particles
+    dtype = lower.dtype
+    dim = lower.shape[0]
+    lo, hi = _to_internal(lower, scale), _to_internal(upper, scale)
+    k_state, k_pos, k_vel = jax.random.split(key, 3)
+    u = jax.random.uniform(k_pos, (n, dim), dtype=dtype)
+    position = jnp.clip(lo + u * (hi - lo), lo, hi)
+    v0 = jnp.minimum(params.v_max_frac * (hi - lo), hi - lo)
+    velocity = jax.random.uniform(k_vel, (n, dim), dtype=dtype, minval=-1.0, maxval=1.0) * v0
+    return PSOState(
+        position=position,
+        velocity=velocity,
+        best_position=position,
+        best_fitness=jnp.full((n,), jnp.inf, dtype=dtype),
+        global_best_position=position[0],
+        global_best_fitness=jnp.asarray(jnp.inf, dtype=dtype),
+        lower=lower,
+        upper=upper,
+        scale=scale,
+        key=k_state,
+        iteration=jnp.asarray(0, dtype=jnp.int32),
+        n_iterations=jnp.asarray(n_iterations, dtype=jnp.int32),
+    )
+
+
+@jax.jit
+def ask(state: PSOState) -> Array:
+    """Returns the positions to evaluate next.
+
+    Args:
+        state: current state.
+
+    Returns:
+        (n, dim) positions in user (linear) space, inside ``[lower, upper]``.
+    """
+    return _to_user(state.position, state.scale, state.lower, state.upper)
+
+
+def _inertia(state: PSOState, params: PSOParams) -> Array:
+    dtype = state.position.dtype
+    t = state.iteration.astype(dtype)
+    span = jnp.maximum(state.n_iterations - 1, 1).astype(dtype)
+    # Clamped so that tells beyond the horizon keep w_end instead of extrapolating.
+    frac = jnp.clip(t / span, 0.0, 1.0)
+    return params.w_start + (params.w_end - params.w_start) * frac
+
+
+def _apply_bounds(x, v, lo, hi, mode: str, key):
+    """Brings positions back into ``[lo, hi]`` (internal space); see :data:`BOUNDS_MODES`."""
+    out = (x < lo) | (x > hi)
+    width = hi - lo
+    if mode == "clip":
+        return jnp.clip(x, lo, hi), jnp.where(out, 0.0, v)
+    if mode == "reflect":
+        # Fold onto [lo, hi] with a triangle wave: exact mirror images for any overshoot,
+        # including several widths (possible only when v_max_frac > 1).
+        s = (x - lo) / width
+        y = jnp.mod(x - lo, 2.0 * width)
+        y = jnp.where(y > width, 2.0 * width - y, y)
+        folded = jnp.clip(lo + y, lo, hi)
+        odd = jnp.mod(jnp.floor(s), 2.0) == 1.0  # odd number of wall hits: velocity reversed
+        return jnp.where(out, folded, x), jnp.where(out & odd, -v, v)
+    if mode == "random":
+        u = jax.random.uniform(key, x.shape, dtype=x.dtype)
+        return jnp.where(out, jnp.clip(lo + u * width, lo, hi), x), jnp.where(out, 0.0, v)
+    _check_bounds_mode(mode)
+    raise AssertionError("unreachable")
+
+
+@partial(jax.jit, static_argnames=("bounds",))
+def tell(
+    state: PSOState, fitness: Array, params: PSOParams = DEFAULT_PARAMS, *, bounds: str = "reflect"
+) -> PSOState:
+    """Updates the bests with the fitness of :func:`ask`'s positions, then moves the swarm.
+
+    Args:
+        state: state whose positions were evaluated.
+        fitness: (n,) fitness of ``ask(state)`` (lower is better). Non-finite values (NaN,
+            +-inf) are treated as ``+inf`` and never become a best.
+        params: hyperparameters (may be traced; see :class:`PSOParams`).
+        bounds: bound handling, one of :data:`BOUNDS_MODES` (static).
+
+    Returns:
+        The next state: bests updated, positions and velocities moved, key split, iteration
+        counter incremented.
+
+    Raises:
+        ValueError: if ``fitness`` does not have shape (n,) or ``bounds`` is unknown.
+    """
+    _check_bounds_mode(bounds)
+    fitness = jnp.asarray(fitness)
+    if fitness.shape != state.best_fitness.shape:
+        raise ValueError(
+            f"fitness must have shape (n_particles,) = {state.best_fitness.shape}, got "
+            f"{fitness.shape} (does f return a scalar?)"
+        )
+    dtype = state.position.dtype
+    fitness = fitness.astype(dtype)
+    fitness = jnp.where(jnp.isfinite(fitness), fitness, jnp.inf)
+
+    # Strict `<`: ties and +inf never replace an existing best.
+    improved = fitness < state.best_fitness
+    best_fitness = jnp.where(improved, fitness, state.best_fitness)
+    best_position = jnp.where(improved[:, None], state.position, state.best_position)
+    i_best = jnp.argmin(best_fitness)
+    g_improved = best_fitness[i_best] < state.global_best_fitness
+    global_best_fitness = jnp.where(g_improved, best_fitness[i_best], state.global_best_fitness)
+    global_best_position = jnp.where(g_improved, best_position[i_best], state.global_best_position)
+
+    key, k_r1, k_r2, k_bounds = jax.random.split(state.key, 4)
+    shape = state.position.shape
+    r1 = jax.random.uniform(k_r1, shape, dtype=dtype)
+    r2 = jax.random.uniform(k_r2, shape, dtype=dtype)
+    x = state.position
+    w = _inertia(state, params)
+    v = (
+        w * state.velocity
+        + params.c1 * r1 * (best_position - x)
+        + params.c2 * r2 * (global_best_position[None, :] - x)
+    )
+    lo, hi = _internal_bounds(state)
+    v_max = params.v_max_frac * (hi - lo)
+    v = jnp.clip(v, -v_max, v_max).astype(dtype)
+    x, v = _apply_bounds(x + v, v, lo, hi, bounds, k_bounds)
+
+    return state._replace(
+        position=x.astype(dtype),
+        velocity=v.astype(dtype),
+        best_position=best_position,
+        best_fitness=best_fitness,
+        global_best_position=global_best_position,
+        global_best_fitness=global_best_fitness,
+        key=key,
+        iteration=state.iteration + 1,
+    )
+
+
+@jax.jit
+def best_position(state: PSOState) -> Array:
+    """Returns the swarm's best position so far, (dim,), in user space."""
+    return _to_user(state.global_best_position, state.scale, state.lower, state.upper)
+
+
+# ----------------------------------------------------------------------------------------------
+# One iteration, and many in a scan.
+
+
+def _iteration(
+    state: PSOState,
+    params: PSOParams,
+    *,
+    f: Callable | None,
+    evaluate: Callable | None,
+    bounds: str,
+) -> tuple[PSOState, PSOHistory]:
+    """ask -> evaluate -> tell, plus the history row of this iteration."""
+    positions = ask(state)
+    fitness = jax.vmap(f)(positions) if evaluate is None else evaluate(positions)
+    fitness = jnp.asarray(fitness)
+    if fitness.shape != state.best_fitness.shape:
+        what = "f must return a scalar" if evaluate is None else "evaluate must return (n,)"
+        raise ValueError(
+            f"{what}: fitness of the swarm has shape {fitness.shape}, expected "
+            f"{state.best_fitness.shape}"
+        )
+    new_state = tell(state, fitness, params, bounds=bounds)
+    dtype = state.position.dtype
+    finite = jnp.isfinite(fitness)
+    count = jnp.sum(finite)
+    total = jnp.sum(jnp.where(finite, fitness, 0.0).astype(dtype))
+    mean = jnp.where(count > 0, total / jnp.maximum(count, 1), jnp.nan).astype(dtype)
+    row = PSOHistory(
+        best_fitness=new_state.global_best_fitness,
+        mean_fitness=mean,
+        best_position=best_position(new_state),
+        positions=positions,
+    )
+    return new_state, row
+
+
+# The host loop of `minimize` calls this; f / evaluate / bounds are static, so the same function
+# objects hit the compilation cache on every iteration and on every later call.
+_step = jax.jit(_iteration, static_argnames=("f", "evaluate", "bounds"))
+
+
+def run(
+    f: Callable | None,
+    state: PSOState,
+    params: PSOParams,
+    n_iterations: int,
+    *,
+    bounds: str = "reflect",
+    evaluate: Callable | None = None,
+) -> tuple[PSOState, PSOHistory]:
+    """Runs ``n_iterations`` PSO iterations in one ``lax.scan`` (pure; jit- and vmap-able).
+
+    Args:
+        f: fitness of ONE position, (dim,) -> (); vmapped over the swarm. May be ``None`` when
+            ``evaluate`` is given.
+        state: initial state (e.g. from :func:`init`, or a previous run to continue it).
+        params: hyperparameters (may be traced / batched).
+        n_iterations: number of iterations to scan (static). The inertia schedule follows the
+            state's ``n_iterations`` horizon, not this number, so a run split into pieces
+            equals the run in one piece.
+        bounds: bound handling, one of :data:`BOUNDS_MODES`.
+        evaluate: optional batched fitness, (n, dim) -> (n,), used instead of ``vmap(f)``.
+
+    Returns:
+        ``(final_state, history)`` with history arrays of leading size ``n_iterations``.
+    """
+    _check_positive_int("n_iterations", n_iterations)
+    _check_bounds_mode(bounds)
+    if evaluate is None and not callable(f):
+        raise ValueError("f must be callable (or pass evaluate)")
+    if _is_concrete(params):
+        _check_params(params)
+
+    def body(s, _):
+        return _iteration(s, params, f=f, evaluate=evaluate, bounds=bounds)
+
+    return lax.scan(body, state, None, length=n_iterations)
+
+
+# ----------------------------------------------------------------------------------------------
+# minimize: host loop, stall stopping, progress, checkpoints.
+
+
+def _stalled(best_trace: list[float], ftol: float | None, window: int) -> bool:
+    if ftol is None or len(best_trace) <= window:
+        return False
+    # inf - inf is NaN and compares False: a swarm with no finite fitness yet is not "stalled".
+    return bool(best_trace[-1 - window] - best_trace[-1] < ftol)
+
+
+def _stack_history(prior: PSOHistory | None, rows: list[PSOHistory], like: PSOHistory):
+    """Concatenates a loaded history block and per-iteration rows into one PSOHistory."""
+    fields = []
+    for name in PSOHistory._fields:
+        parts = [] if prior is None else [getattr(prior, name)]
+        if rows:
+            parts.append(jnp.stack([getattr(r, name) for r in rows]))
+        if not parts:
+            ref = getattr(like, name)
+            parts.append(jnp.zeros((0, *ref.shape), ref.dtype))
+        fields.append(parts[0] if len(parts) == 1 else jnp.concatenate(parts))
+    return PSOHistory(*fields)
+
+
+def _params_meta(params: PSOParams) -> dict:
+    return {k: float(np.asarray(v)) for k, v in params._asdict().items()}
+
+
+def _key_meta(key) -> list[int]:
+    data = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
+    return [int(v) for v in np.asarray(data).ravel()]
+
+
+def minimize(
+    f: Callable | None,
+    lower: Any,
+    upper: Any,
+    *,
+    key: Array,
+    n_particles: int = 20,
+    n_iterations: int = 30,
+    params: PSOParams | None = None,
+    scale: Any = None,
+    bounds: str = "reflect",
+    ftol: float | None = None,
+    stall_window: int = 10,
+    progress: bool = False,
+    checkpoint_path: str | os.PathLike | None = None,
+    checkpoint_every: int | None = None,
+    resume: bool = False,
+    evaluate: Callable | None = None,
+    callback: Callable[[int, PSOState, PSOHistory], Any] | None = None,
+    stop_after: int | None = None,
+) -> PSOResult:
+    """Minimises ``f`` over the box ``[lower, upper]`` with PSO.
+
+    Each iteration (evaluate the swarm, then :func:`tell`) is one jitted function called from
+    a Python loop; it is compiled once per shape and per ``(f, evaluate, bounds)``: pass the
+    same function objects (not a fresh lambda per call) to reuse the compilation.
+
+    Args:
+        f: fitness of ONE position, (dim,) -> () (lower is better), vmapped over the swarm.
+            Ignored (may be ``None``) when ``evaluate`` is given.
+        lower: (dim,) lower bounds (user space).
+        upper: (dim,) upper bounds, ``lower < upper``.
+        key: PRNG key; the run is a deterministic function of it.
+        n_particles: swarm size ``>= 1``.
+        n_iterations: total iterations ``>= 1``; also the horizon of the inertia schedule.
+        params: hyperparameters (default :class:`PSOParams`, the paper's values).
+        scale: optional (dim,) bool; True searches that coordinate in log10 space.
+        bounds: bound handling, one of :data:`BOUNDS_MODES` (default ``"reflect"``).
+        ftol: stall stopping: stop when the global best improved by less than ``ftol``
+            (absolute) over the last ``stall_window`` iterations. ``None`` disables it.
+        stall_window: iterations over which the improvement is measured (``>= 1``).
+        progress: print a progress line (see :mod:`jaxfinger.progress`) to stderr.
+        checkpoint_path: file for atomic checkpoints (``.npz``) of the state, history and
+            settings. Written every ``checkpoint_every`` iterations, at the end, and on
+            ``KeyboardInterrupt`` (which is then re-raised).
+        checkpoint_every: checkpoint period in iterations (``None``: only at the end and on
+            interrupt). Needs ``checkpoint_path``.
+        resume: continue from ``checkpoint_path`` if it exists (start fresh if it does not, so
+            a preemptible job can always pass ``resume=True``). The result is bitwise equal to
+            the uninterrupted run. The checkpoint must come from the same key, bounds, scale,
+            swarm size, ``n_iterations``, params and bounds mode (else ``ValueError``).
+        evaluate: optional batched fitness, (n, dim) positions -> (n,) fitness, used instead
+            of ``vmap(f)`` (e.g. :func:`jaxfinger.sharding.shard_evaluate`). Must be traceable.
+        callback: optional ``callback(iteration, state, row)`` called on the host after every
+            iteration (1-based count, new state, this iteration's history row). Raising
+            ``KeyboardInterrupt`` in it acts like Ctrl-C.
+        stop_after: stop once this many iterations (in total) have run, without changing the
+            inertia schedule (which spans ``n_iterations``); with ``checkpoint_path`` a later
+            ``resume=True`` call continues exactly. For time-sliced jobs.
+
+    Returns:
+        A :class:`PSOResult`.
+
+    Raises:
+        ValueError: on invalid arguments (the message names the parameter) or a checkpoint
+            that does not match the run.
+        KeyboardInterrupt: re-raised after checkpointing.
+    """
+    if evaluate is None and not callable(f):
+        raise ValueError("f must be callable (or pass evaluate)")
+    if evaluate is not None and not callable(evaluate):
+        raise ValueError("evaluate must be callable: (n, dim) positions -> (n,) fitness")
+    n_particles = _check_positive_int("n_particles", n_particles)
+    n_iterations = _check_positive_int("n_iterations", n_iterations)
+    stall_window = _check_positive_int("stall_window", stall_window)
+    _check_bounds_mode(bounds)
+    if ftol is not None and not (np.isfinite(ftol) and ftol >= 0):
+        raise ValueError(f"ftol must be None or a finite number >= 0, got {ftol!r}")
+    if checkpoint_every is not None:
+        checkpoint_every = _check_positive_int("checkpoint_every", checkpoint_every)
+        if checkpoint_path is None:
+            raise ValueError("checkpoint_every requires checkpoint_path")
+    if resume and checkpoint_path is None:
+        raise ValueError("resume=True requires checkpoint_path")
+    if stop_after is not None:
+        stop_after = _check_positive_int("stop_after", stop_after)
+        if stop_after > n_iterations:
+            raise ValueError(
+                f"stop_after must be in [1, n_iterations={n_iterations}], got {stop_after}"
+            )
+    params = PSOParams() if params is None else params
+    _check_params(params)
+    if any(np.ndim(p) != 0 for p in params):
+        raise ValueError("params fields must be scalars in minimize (use minimize_batch)")
+    f_static = None if evaluate is not None else f  # f is unused then: keep the cache key small
+
+    state = init(key, lower, upper, n_particles, params, scale, n_iterations=n_iterations)
+    dim = state.lower.shape[0]
+    meta = {
+        "format": _CHECKPOINT_FORMAT,
+        "n_particles": n_particles,
+        "dim": dim,
+        "n_iterations": n_iterations,
+        "bounds": bounds,
+        "params": _params_meta(params),
+        "init_key": _key_meta(key),
+        "dtype": str(state.position.dtype),
+    }
+    empty_row = PSOHistory(
+        best_fitness=state.global_best_fitness,
+        mean_fitness=state.global_best_fitness,
+        best_position=state.lower,
+        positions=state.position,
+    )
+
+    prior: PSOHistory | None = None
+    if resume and os.path.exists(checkpoint_path):
+        state, prior = _load_checkpoint(checkpoint_path, state, empty_row, meta)
+    start = int(state.iteration)
+    best_trace = [] if prior is None else [float(b) for b in np.asarray(prior.best_fitness)]
+    stop = n_iterations if stop_after is None else stop_after
+    rows: list[PSOHistory] = []
+    stopped_early = False
+    need_host = ftol is not None or progress or callback is not None
+
+    def save(current_state: PSOState) -> None:
+        # The state's counter is the truth: an interrupt between `rows.append` and the state
+        # assignment below leaves one surplus row, which is dropped here.
+        n_new = int(current_state.iteration) - start
+        history = _stack_history(prior, rows[:n_new], empty_row)
+        checkpoint.save(
+            checkpoint_path,
+            {"state": current_state, "history": history},
+            metadata={
+                **meta,
+                "iteration": int(current_state.iteration),
+                "stopped_early": stopped_early,
+                "jax_version": jax.__version__,
+            },
+        )
+
+    t0 = time.perf_counter()
+    if start < stop:
+        state = _place_for_step(state, params, f=f_static, evaluate=evaluate, bounds=bounds)
+    compile_time_s = time.perf_counter() - t0
+
+    bar = progress_lib.Progress(total=n_iterations, start=start) if progress else None
+    t0 = time.perf_counter()
+    it = start
+    try:
+        while it < stop:
+            if _stalled(best_trace, ftol, stall_window):
+                stopped_early = True
+                break
+            out = _step(state, params, f=f_static, evaluate=evaluate, bounds=bounds)
+            rows.append(out[1])
+            state = out[0]
+            it += 1
+            if need_host:
+                row = out[1]
+                best_trace.append(float(row.best_fitness))
+                if bar is not None:
+                    bar.update(it, best_trace[-1], float(row.mean_fitness))
+                if callback is not None:
+                    callback(it, state, row)
+            if checkpoint_every is not None and it % checkpoint_every == 0:
+                save(state)
+        # A run that used its whole budget did not stop early, even if it was stalled.
+        if not stopped_early and it < n_iterations and _stalled(best_trace, ftol, stall_window):
+            stopped_early = True
+        jax.block_until_ready(state)
+    except KeyboardInterrupt:
+        if checkpoint_path is not None:
+            save(state)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    run_time_s = time.perf_counter() - t0
+    if checkpoint_path is not None:
+        save(state)
+
+    return PSOResult(
+        best_position=best_position(state),
+        best_fitness=state.global_best_fitness,
+        history=_stack_history(prior, rows, empty_row),
+        state=state,
+        n_iterations_run=int(state.iteration),
+        stopped_early=stopped_early,
+        compile_time_s=compile_time_s,
+        run_time_s=run_time_s,
+    )
+
+
+def _place_for_step(state: PSOState, params: PSOParams, **static) -> PSOState:
+    """Compiles the iteration and places ``state`` where the iteration puts its output.
+
+    An evaluator that shards over a device mesh makes the iteration return the state on that
+    mesh, while :func:`init` leaves it on one device; the jit cache keys on placement, so the
+    second iteration would retrace and recompile. Placing the initial state like the output
+    up front keeps it to one compilation per placement.
+    """
+    mesh = getattr(static["evaluate"], "mesh", None)  # set by sharding.shard_evaluate
+    if isinstance(mesh, jax.sharding.Mesh):
+        replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        state = jax.device_put(state, replicated)
+    compiled = _step.lower(state, params, **static).compile()
+    out_shardings = compiled.output_shardings[0]
+    same = jax.tree.map(lambda a, s: a.sharding == s, state, out_shardings)
+    if not all(jax.tree.leaves(same)):
+        state = jax.device_put(state, out_shardings)
+        _step.lower(state, params, **static).compile()
+    return state
+
+
+def _load_checkpoint(path, state: PSOState, empty_row: PSOHistory, meta: dict):
+    """Loads a minimize checkpoint after checking it belongs to this run."""
+    saved = checkpoint.load_metadata(path)
+    mismatched = [k for k, v in meta.items() if saved.get(k) != v]
+    if mismatched:
+        details = ", ".join(
+            f"{k}: checkpoint {saved.get(k)!r} vs now {meta[k]!r}" for k in mismatched
+        )
+        raise ValueError(
+            f"checkpoint {os.fspath(path)!r} does not match this run ({details}); resume with "
+            "the same settings, or remove the file to start over"
+        )
+    k = int(saved["iteration"])
+    like_history = jax.tree.map(lambda a: jnp.zeros((k, *a.shape), a.dtype), empty_row)
+    tree, _ = checkpoint.load(path, {"state": state, "history": like_history})
+    loaded: PSOState = tree["state"]
+    for name in ("lower", "upper", "scale"):
+        if not np.array_equal(np.asarray(getattr(loaded, name)), np.asarray(getattr(state, name))):
+            raise ValueError(
+                f"checkpoint {os.fspath(path)!r} was written for different {name!r} bounds "
+                f"({np.asarray(getattr(loaded, name))} vs {np.asarray(getattr(state, name))})"
+            )
+    return loaded, tree["history"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Several independent swarms in one computation.
+
+
+@partial(jax.jit, static_argnames=("n_particles", "n_iterations", "param_axes"))
+def _init_batch(keys, lower, upper, scale, params, *, n_particles, n_iterations, param_axes):
+    def one(key, p):
+        return _init(key, lower, upper, scale, p, n_iterations, n_particles=n_particles)
+
+    return jax.vmap(one, in_axes=(0, param_axes))(keys, params)
+
+
+# Initialisation and iterations are compiled separately on purpose, as in `minimize`: in one
+# program XLA may simplify them together (e.g. fold the now-constant schedule horizon), and the
+# batch would then differ from the swarms run one by one in the last bits.
+@partial(jax.jit, static_argnames=("f", "evaluate", "bounds", "n_iterations", "param_axes"))
+def _run_batch(states, params, *, f, evaluate, bounds, n_iterations, param_axes):
+    def one(state, p):
+        return run(f, state, p, n_iterations, bounds=bounds, evaluate=evaluate)
+
+    return jax.vmap(one, in_axes=(0, param_axes))(states, params)
+
+
+def minimize_batch(
+    f: Callable | None,
+    lower: Any,
+    upper: Any,
+    *,
+    keys: Array,
+    n_particles: int = 20,
+    n_iterations: int = 30,
+    params: PSOParams | None = None,
+    scale: Any = None,
+    bounds: str = "reflect",
+    evaluate: Callable | None = None,
+) -> PSOResult:
+    """Runs ``n_swarms`` independent swarms as one vmapped, jitted computation.
+
+    Swarm ``s`` equals ``minimize(f, lower, upper, key=keys[s], params=params_s, ...)``
+    (``params_s``: swarm ``s``'s hyperparameters); all swarms run the full budget (no stall
+    stopping, no checkpoints: the computation is a single ``lax.scan``).
+
+    Args:
+        f: fitness of ONE position, (dim,) -> ().
+        lower: (dim,) lower bounds, shared by all swarms.
+        upper: (dim,) upper bounds.
+        keys: (n_swarms,) typed keys or (n_swarms, 2) raw keys, one per swarm (e.g.
+            ``jax.random.split(key, n_swarms)``).
+        n_particles: particles per swarm.
+        n_iterations: iterations per swarm.
+        params: :class:`PSOParams` whose fields are scalars (shared) or (n_swarms,) arrays
+            (one value per swarm), e.g. to compare hyperparameters in one run.
+        scale: optional (dim,) bool log-scale flags.
+        bounds: bound handling, one of :data:`BOUNDS_MODES`.
+        evaluate: optional batched fitness (n, dim) -> (n,) per swarm; it is vmapped over
+            swarms.
+
+    Returns:
+        A :class:`PSOResult` whose arrays (best_position (n_swarms, dim), best_fitness
+        (n_swarms,), history with leading (n_swarms, n_iterations), state) carry a leading
+        swarm axis.
+    """
+    if evaluate is None and not callable(f):
+        raise ValueError("f must be callable (or pass evaluate)")
+    n_particles = _check_positive_int("n_particles", n_particles)
+    n_iterations = _check_positive_int("n_iterations", n_iterations)
+    _check_bounds_mode(bounds)
+    params = PSOParams() if params is None else params
+    _check_params(params)
+    lower, upper, scale = _prepare_bounds(lower, upper, scale)
+    keys = jnp.asarray(keys) if not hasattr(keys, "dtype") else keys
+    is_typed = jnp.issubdtype(keys.dtype, jax.dtypes.prng_key)
+    if keys.ndim != (1 if is_typed else 2):
+        raise ValueError(
+            f"keys must be (n_swarms,) typed or (n_swarms, 2) raw keys, got shape {keys.shape}"
+        )
+    n_swarms = keys.shape[0]
+    for name, p in params._asdict().items():
+        if np.ndim(p) not in (0,) and np.shape(p) != (n_swarms,):
+            raise ValueError(
+                f"params.{name} must be a scalar or have shape ({n_swarms},), got "
+                f"shape {np.shape(p)}"
+            )
+    param_axes = PSOParams(*[None if np.ndim(p) == 0 else 0 for p in params])
+    params = PSOParams(*[jnp.asarray(p) for p in params])
+    t0 = time.perf_counter()
+    states = _init_batch(
+        keys,
+        lower,
+        upper,
+        scale,
+        params,
+        n_particles=n_particles,
+        n_iterations=n_iterations,
+        param_axes=param_axes,
+    )
+    kwargs = dict(
+        f=None if evaluate is not None else f,
+        evaluate=evaluate,
+        bounds=bounds,
+        n_iterations=n_iterations,
+        param_axes=param_axes,
+    )
+    _run_batch.lower(states, params, **kwargs).compile()
+    compile_time_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    state, history = jax.block_until_ready(_run_batch(states, params, **kwargs))
+    run_time_s = time.perf_counter() - t0
+    return PSOResult(
+        best_position=jax.vmap(best_position)(state),
+        best_fitness=state.global_best_fitness,
+        history=history,
+        state=state,
+        n_iterations_run=n_iterations,
+        stopped_early=False,
+        compile_time_s=compile_time_s,
+        run_time_s=run_time_s,
+    )
