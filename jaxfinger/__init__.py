@@ -18,7 +18,17 @@ from .scenarios import Scenario
 __version__ = "0.1.0"
 
 # Optional modules that land separately; import them when present.
-for _name in ("pso", "checkpoint", "progress", "sharding", "tuning", "refine", "experiments"):
+for _name in (
+    "pso",
+    "checkpoint",
+    "progress",
+    "sharding",
+    "tuning",
+    "refine",
+    "experiments",
+    "plotting",
+    "provenance",
+):
     try:
         globals()[_name] = _import_module(f".{_name}", __name__)
     except ModuleNotFoundError as _err:  # pragma: no cover - only while a module is absent

@@ -105,8 +105,11 @@ class Controller:
                 f"unknown gain(s) {sorted(unknown)} for {self.name}; "
                 f"valid gains: {list(self.default_gains._fields)}"
             )
-        cast = {k: jnp.asarray(v, dtype=float) for k, v in overrides.items()}
-        return self.validate(self.default_gains._replace(**cast))
+        # Every field becomes an array (not only the overridden ones), so gains built with
+        # different overrides share one jit cache entry.
+        values = {**self.default_gains._asdict(), **overrides}
+        cast = {k: jnp.asarray(v, dtype=float) for k, v in values.items()}
+        return self.validate(self.gains_type(**cast))
 
     def validate(self, gains) -> Any:
         """Raise ValueError naming the first gain outside its allowed range (concrete only)."""

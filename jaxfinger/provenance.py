@@ -1,0 +1,312 @@
+"""Provenance records and atomic file writing for everything the command line writes.
+
+A provenance record is a plain, JSON-safe dict: every parameter a result depends on (plant,
+gains, scenario with its PRNG key, time stepping, dtype), the seeds, the software versions
+(jaxfinger, JAX, jaxlib, NumPy, Python), the machine (platform, CPU architecture, JAX backend
+and device kind) and wall times, so that a result can be replayed by another simulator
+(DESIGN.md sec. 2: "every file the CLI writes carries its provenance").
+
+JSON has no `inf`/`nan`, and `json.dumps` would silently write the non-standard tokens
+`Infinity`/`NaN` that strict parsers reject. `to_jsonable` therefore encodes non-finite floats
+as the *strings* `"Infinity"`, `"-Infinity"` and `"NaN"` (the tokens JavaScript and Python
+print), and `from_json_number` / `as_array` decode them. Arrays become nested lists, NamedTuples
+become dicts of their fields.
+
+Every writer here is atomic: the data is written to a temporary file in the destination's
+folder, flushed and fsync-ed, then moved over the destination with `os.replace` (atomic on
+POSIX and Windows), so a crash or an error never leaves a half-written file, and a failed write
+leaves no temporary file behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime
+import io
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator, Mapping
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "as_array",
+    "atomic_path",
+    "atomic_savez",
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_text",
+    "check_writable_dir",
+    "check_writable_file",
+    "collect",
+    "dumps",
+    "environment",
+    "from_json_number",
+    "to_jsonable",
+]
+
+_NONFINITE = {"Infinity": math.inf, "-Infinity": -math.inf, "NaN": math.nan}
+
+
+# --- JSON-safe encoding ------------------------------------------------------------------------
+
+
+def _float(x: float) -> float | str:
+    if math.isnan(x):
+        return "NaN"
+    if math.isinf(x):
+        return "Infinity" if x > 0 else "-Infinity"
+    return x
+
+
+def to_jsonable(obj: Any) -> Any:
+    """A JSON-safe copy of `obj` (dicts, lists, str, int, finite float, bool, None).
+
+    NamedTuples become dicts of their fields, NumPy/JAX arrays nested lists, NumPy scalars
+    Python numbers, non-finite floats the strings `"Infinity"`, `"-Infinity"`, `"NaN"`; tuples
+    and sets become lists; other objects their `str`.
+
+    Args:
+      obj: any (nested) Python/NumPy/JAX value.
+
+    Returns:
+      A value `json.dumps(..., allow_nan=False)` accepts.
+    """
+    if obj is None or isinstance(obj, bool | str):
+        return obj
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return _float(float(obj))
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, tuple) and hasattr(obj, "_asdict"):  # NamedTuple
+        return {k: to_jsonable(v) for k, v in obj._asdict().items()}
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | set | frozenset):
+        return [to_jsonable(v) for v in obj]
+    if hasattr(obj, "__array__") or isinstance(obj, np.ndarray):
+        arr = np.asarray(obj)
+        if arr.dtype.kind in "fc":
+            arr = arr.astype(float)
+        return to_jsonable(arr.tolist()) if arr.ndim else to_jsonable(arr.item())
+    return str(obj)
+
+
+def dumps(obj: Any, *, indent: int | None = 2) -> str:
+    """Strict JSON text of `to_jsonable(obj)` (never the non-standard `NaN`/`Infinity`)."""
+    return json.dumps(to_jsonable(obj), indent=indent, allow_nan=False, sort_keys=False)
+
+
+def from_json_number(value: Any) -> Any:
+    """Decode one value written by `to_jsonable`: `"Infinity"` -> `inf`, etc.; lists recurse."""
+    if isinstance(value, str) and value in _NONFINITE:
+        return _NONFINITE[value]
+    if isinstance(value, list):
+        return [from_json_number(v) for v in value]
+    return value
+
+
+def as_array(value: Any, dtype=float) -> np.ndarray:
+    """A NumPy array from a JSON value written by `to_jsonable` (non-finite strings decoded)."""
+    return np.asarray(from_json_number(value), dtype=dtype)
+
+
+# --- environment -------------------------------------------------------------------------------
+
+
+def _git_revision() -> dict[str, Any] | None:
+    """Commit and dirty flag of the source checkout, when it is a git work tree."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5
+        )
+        if rev.returncode != 0:
+            return None
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+        return {"commit": rev.stdout.strip(), "dirty": bool(status.stdout.strip())}
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def environment() -> dict[str, Any]:
+    """Software versions, machine and JAX device of this process (JSON-safe)."""
+    import jax
+    import jaxlib
+
+    from . import __version__
+
+    devices = jax.devices()
+    return {
+        "jaxfinger": __version__,
+        "git": _git_revision(),
+        "jax": jax.__version__,
+        "jaxlib": jaxlib.__version__,
+        "numpy": np.__version__,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or None,
+        "cpu_count": os.cpu_count(),
+        "jax_backend": jax.default_backend(),
+        "device_kind": devices[0].device_kind if devices else None,
+        "device_count": len(devices),
+        "jax_enable_x64": bool(jax.config.jax_enable_x64),
+    }
+
+
+def collect(
+    parameters: Mapping[str, Any],
+    *,
+    seeds: Any = None,
+    wall_times: Mapping[str, float] | None = None,
+    command: list[str] | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    """A complete provenance record (JSON-safe dict).
+
+    Args:
+      parameters: everything the result depends on (plant, gains, scenario, time stepping,
+        dtype, ...); converted with `to_jsonable`.
+      seeds: the PRNG seeds used (any JSON-able value).
+      wall_times: named wall-clock durations, s.
+      command: the command line (default: `sys.argv`).
+      **extra: further top-level entries.
+
+    Returns:
+      `{"created": ISO time (UTC), "command", "parameters", "seeds", "wall_times_s",
+      "environment", ...extra}`.
+    """
+    record = {
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "command": list(sys.argv) if command is None else list(command),
+        "parameters": to_jsonable(parameters),
+        "seeds": to_jsonable(seeds),
+        "wall_times_s": to_jsonable(dict(wall_times or {})),
+        "environment": environment(),
+    }
+    record.update(to_jsonable(extra))
+    return record
+
+
+# --- atomic writing ----------------------------------------------------------------------------
+
+
+def check_writable_dir(path: str | os.PathLike, *, create: bool = True) -> str:
+    """Make sure `path` is (or can be created as) a writable directory; return it absolute.
+
+    Raises:
+      OSError: (with a readable message) when it is a file, cannot be created or is read-only.
+    """
+    path = os.path.abspath(os.fspath(path))
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise NotADirectoryError(f"{path} exists and is not a directory")
+    if create:
+        try:
+            os.makedirs(path, exist_ok=True)
+        except OSError as err:
+            raise type(err)(f"cannot create directory {path}: {err.strerror or err}") from None
+    if not os.path.isdir(path):
+        raise FileNotFoundError(f"directory {path} does not exist")
+    # os.access is unreliable as root and on some network file systems: probe for real.
+    try:
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".jaxfinger-probe-"):
+            pass
+    except OSError as err:
+        raise PermissionError(f"directory {path} is not writable: {err.strerror or err}") from None
+    return path
+
+
+def check_writable_file(path: str | os.PathLike) -> str:
+    """Make sure a file can be written at `path` (its folder exists and is writable).
+
+    Nothing is created except a probe file that is removed at once.
+
+    Raises:
+      OSError: with a readable message otherwise.
+    """
+    path = os.path.abspath(os.fspath(path))
+    if os.path.isdir(path):
+        raise IsADirectoryError(f"{path} is a directory")
+    folder = os.path.dirname(path)
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise NotADirectoryError(f"cannot write {path}: {folder} is not a directory")
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(f"cannot write {path}: folder {folder} does not exist")
+    check_writable_dir(folder, create=False)
+    return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[str]:
+    """Context manager yielding a temporary path beside `path`, moved onto it on success.
+
+    The temporary name keeps the suffix of `path` (so writers that infer the format from the
+    suffix, e.g. `matplotlib`'s `savefig`, work). On an exception the temporary file is removed
+    and the destination is untouched.
+
+    Example:
+      with atomic_path("fig.png") as tmp:
+          fig.savefig(tmp)
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    base = os.path.basename(path)
+    stem, suffix = os.path.splitext(base)
+    fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".tmp{suffix}", dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        # mkstemp creates the file 0600; give the result the usual permissions (0666 & ~umask).
+        os.chmod(tmp, 0o666 & ~_umask())
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write `data` to `path` atomically (temporary file in the same folder, then rename)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write UTF-8 `text` to `path` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
+    """Write `obj` as strict JSON (see `dumps`) to `path` atomically."""
+    atomic_write_text(path, dumps(obj) + "\n")
+
+
+def atomic_savez(path: str | os.PathLike, **arrays: Any) -> None:
+    """`np.savez_compressed` to exactly `path` (no suffix appended), atomically."""
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **{k: np.asarray(v) for k, v in arrays.items()})
+    atomic_write_bytes(path, buffer.getvalue())
