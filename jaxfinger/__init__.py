@@ -35,6 +35,9 @@ for _name in (
         if _err.name != f"{__name__}.{_name}":
             raise
 
+if "tuning" in globals():
+    tune = tuning.tune  # noqa: F821  (the design contract's `jf.tune`)
+
 __all__ = [
     "Controller",
     "Plant",
@@ -51,4 +54,5 @@ __all__ = [
     "rollout_cost_terms",
     "scenarios",
     "simulate",
+    "tune",
 ]

@@ -149,7 +149,8 @@ def noise_samples(dist: Disturbance, key, n_steps: int, n_joints: int, dtype):
     Sample `k // hold_steps` is applied during control step `k`, with `hold_steps` the hold
     time in control periods (see `held_noise`).
     """
-    white = jax.random.normal(key, (n_steps, n_joints), dtype=dtype)
+    # Drawn in float32 and cast, so float32 and float64 runs see the same noise realisation.
+    white = jax.random.normal(key, (n_steps, n_joints), dtype=jnp.float32).astype(dtype)
     return dist.noise_mean + dist.noise_std * white
 
 

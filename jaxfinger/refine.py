@@ -1,0 +1,429 @@
+"""Gradient refinement of tuned gains with any optax optimiser, inside the search box.
+
+PSO finds a good basin; a gradient method then walks to the bottom of it, differentiating the
+rollout (`jax.value_and_grad` through the `lax.scan`). Gains must stay inside their search box,
+so the optimiser works on an unconstrained vector `y` (dim,):
+
+    z = log10(g) (log-flagged gains) or g;   u = (z - z_lo) / (z_hi - z_lo) in (0, 1)
+    y = logit(u),        g = inverse(z_lo + (z_hi - z_lo) sigmoid(y))
+
+so every `y` in R^dim maps inside the box, and a log-flagged gain moves by factors, not steps.
+
+Non-smooth costs. The control laws use gradient-safe powers (`jaxfinger._math`), so the
+gradients are finite; but a sign reaching term (NDO-NFTSM with `phi = 0`) makes the cost rough
+(the gradient is the derivative of one chattering realisation). An optional `Smoothing`
+schedule replaces one gain (by default the reaching boundary layer `phi`) by an annealed value
+during the early steps, from a width down to the gain's true value; the last steps optimise the
+true cost itself. Whatever the schedule, the true, unsmoothed cost is computed at every iterate,
+the best iterate by true cost is kept, and `refine` never returns anything worse than its start
+(`true_cost_after <= true_cost_before`, both from the same compiled program).
+
+One jitted `value_and_grad` step (compiled once per cost, space, optimiser and smoothing gain;
+gains, optimiser state and smoothing value are data), driven by a host loop that checkpoints
+atomically (`jf.checkpoint`) and resumes exactly. Reverse-mode memory over long horizons is
+bounded by the `jax.checkpoint` on the rollout's scan body (`jf.make_cost` and
+`jf.tuning.make_objective` default): the backward pass stores one carry per control step.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import checkpoint as checkpoint_lib
+from . import progress as progress_lib
+from .tuning import SearchSpace, _check_inside, as_float_gains, from_gains, to_gains
+
+__all__ = [
+    "DEFAULT_OPTIMIZER",
+    "RefineHistory",
+    "RefineResult",
+    "Smoothing",
+    "from_unconstrained",
+    "reparametrize",
+    "refine",
+    "smoothing_value",
+    "to_unconstrained",
+]
+
+#: Adam with learning rate 1e-2 in the logit space (about 1 % of a box per step at its centre).
+#: A module-level object so that repeated `refine` calls hit the same compilation.
+DEFAULT_OPTIMIZER = optax.adam(1e-2)
+
+# Start points on (or within EDGE of) a box face are pulled inside: logit(0) is -inf.
+_EDGE = 1e-6
+_CHECKPOINT_FORMAT = "jaxfinger.refine/1"
+
+
+class Smoothing(NamedTuple):
+    """Anneal one gain from `start` to its true value (the value in `gains0`) over the steps.
+
+    Step `k` of `n_steps` uses, with `n_a = max(1, round(fraction n_steps))` and `u = k / n_a`:
+    `"linear"`: `start + (true - start) u`; `"geometric"`: `start (floor/start)^u`, with
+    `floor = max(true, 1e-3 start)`; and the true value for `k >= n_a`.
+    """
+
+    gain: str = "phi"  # name of the gain (NFTSM, NA-SMC: the reaching boundary layer, rad)
+    start: float = 0.01  # initial value (for phi: a boundary-layer width in units of s)
+    fraction: float = 0.7  # fraction of the steps spent annealing
+    kind: str = "geometric"  # "linear" or "geometric"
+
+
+def smoothing_value(smoothing: Smoothing, true_value: float, step: int, n_steps: int) -> float:
+    """The smoothed gain's value at `step` (host-side; passed to the jitted step as data)."""
+    n_anneal = max(1, int(round(smoothing.fraction * n_steps)))
+    if step >= n_anneal:
+        return float(true_value)
+    u = step / n_anneal
+    if smoothing.kind == "linear":
+        return float(smoothing.start + (true_value - smoothing.start) * u)
+    floor = max(float(true_value), 1e-3 * smoothing.start)
+    return float(smoothing.start * (floor / smoothing.start) ** u)
+
+
+class RefineHistory(NamedTuple):
+    """Per step `k` (leading axis), values at the iterate before update `k`."""
+
+    cost: np.ndarray  # (n,) the optimised (smoothed) cost
+    true_cost: np.ndarray  # (n,) the true, unsmoothed cost
+    grad_norm: np.ndarray  # (n,) |d cost / d y|, unconstrained space
+    smoothing: np.ndarray  # (n,) value of the smoothed gain (NaN: no smoothing)
+
+
+class RefineResult(NamedTuple):
+    """Result of `refine`. Costs are Python floats; `true_cost_after <= true_cost_before`."""
+
+    gains: Any  # the best gains by true cost (the start itself if nothing beat it)
+    x: np.ndarray  # (dim,) their tuned coordinates
+    true_cost_before: float  # true cost of gains0
+    true_cost_after: float  # true cost of `gains`, same compiled program as the one before
+    improved: bool
+    best_step: int  # -1: the start; k: the iterate before update k (n_steps: the last iterate)
+    history: RefineHistory
+    y: np.ndarray  # (dim,) last unconstrained iterate (to continue)
+    opt_state: Any  # optimiser state after the last step
+    n_steps_run: int
+    message: str  # what happened, in words
+    compile_time_s: float
+    run_time_s: float
+
+
+# --- reparametrisation ---------------------------------------------------------------------------
+
+
+def _internal_box(space: SearchSpace):
+    lo = np.asarray(space.lower, dtype=float)
+    hi = np.asarray(space.upper, dtype=float)
+    log = np.asarray(space.log, dtype=bool)
+    lo_z = np.where(log, np.log10(np.where(log, lo, 1.0)), lo)
+    hi_z = np.where(log, np.log10(np.where(log, hi, 1.0)), hi)
+    return lo_z, hi_z, log
+
+
+def to_unconstrained(space: SearchSpace, x):
+    """`y = logit(u)` (dim,) of gains `x` (dim,) inside the box (faces pulled in by 1e-6)."""
+    lo_z, hi_z, log = _internal_box(space)
+    x = jnp.asarray(x)
+    z = jnp.where(log, jnp.log10(jnp.where(log, x, 1.0)), x)
+    u = jnp.clip((z - lo_z) / (hi_z - lo_z), _EDGE, 1.0 - _EDGE)
+    return jnp.log(u) - jnp.log1p(-u)
+
+
+def from_unconstrained(space: SearchSpace, y):
+    """Gains `x` (dim,) of an unconstrained `y` (dim,): always inside `[lower, upper]`."""
+    lo_z, hi_z, log = _internal_box(space)
+    y = jnp.asarray(y)
+    z = lo_z + (hi_z - lo_z) * jax.nn.sigmoid(y)
+    x = jnp.where(log, jnp.power(10.0, jnp.where(log, z, 0.0)), z)
+    return jnp.clip(x, np.asarray(space.lower), np.asarray(space.upper)).astype(y.dtype)
+
+
+def reparametrize(cost: Callable, space: SearchSpace, base_gains) -> Callable:
+    """`y -> cost(to_gains(space, from_unconstrained(space, y), base_gains))` (for checks)."""
+
+    def f(y):
+        return cost(to_gains(space, from_unconstrained(space, y), base_gains))
+
+    return f
+
+
+# --- the compiled pieces -----------------------------------------------------------------------
+
+
+def _loss(y, smooth_value, base, cost, space, smooth_gain):
+    gains = to_gains(space, from_unconstrained(space, y), base)
+    if smooth_gain is not None:
+        gains = gains._replace(**{smooth_gain: smooth_value})
+    return cost(gains)
+
+
+@functools.partial(jax.jit, static_argnames=("cost", "space", "optimizer", "smooth_gain"))
+def _step(y, opt_state, smooth_value, base, *, cost, space, optimizer, smooth_gain):
+    loss = functools.partial(_loss, cost=cost, space=space, smooth_gain=smooth_gain)
+    value, grad = jax.value_and_grad(loss)(y, smooth_value, base)
+    if smooth_gain is None:
+        true_value = value
+    else:
+        true_value = _loss(y, smooth_value, base, cost, space, None)
+    finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad))
+    # A non-finite gradient (e.g. a diverged rollout, cost inf) must not poison the state.
+    safe_grad = jnp.where(finite, grad, 0.0)
+    updates, new_state = optimizer.update(safe_grad, opt_state, y)
+    new_y = jnp.where(finite, optax.apply_updates(y, updates), y)
+    new_state = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new_state, opt_state)
+    return new_y, new_state, value, true_value, jnp.linalg.norm(grad), finite
+
+
+@functools.partial(jax.jit, static_argnames=("cost", "space"))
+def _true_cost_x(x, base, *, cost, space):
+    return cost(to_gains(space, x, base))
+
+
+class _RefineProgress(progress_lib.Progress):
+    """The PSO progress line, labelled for refinement (best and current true cost)."""
+
+    def line(self, iteration: int, best: float, mean: float) -> str:
+        return super().line(iteration, best, mean).replace("  mean ", "  current ", 1)
+
+
+# --- refine --------------------------------------------------------------------------------------
+
+
+def refine(
+    cost: Callable,
+    gains0,
+    space: SearchSpace,
+    *,
+    optimizer: optax.GradientTransformation | None = None,
+    n_steps: int = 100,
+    smoothing: Smoothing | None = None,
+    progress: bool = False,
+    checkpoint_path: str | os.PathLike | None = None,
+    checkpoint_every: int | None = None,
+    resume: bool = False,
+    callback: Callable[[int, dict], Any] | None = None,
+) -> RefineResult:
+    """Refine the tuned gains of `gains0` by gradient descent on `cost` inside the box.
+
+    Args:
+      cost: `cost(gains) -> ()`, differentiable (`jf.make_cost(...)`, or a tuning objective's
+        `gains_cost`). It is a static argument of the compiled step: pass the same function
+        object to reuse the compilation.
+      gains0: start (e.g. the PSO optimum); its tuned gains must lie in the box; its untuned
+        gains, and the true value of a smoothed gain, stay fixed.
+      space: the search space (`jf.tuning.search_space`).
+      optimizer: any optax `GradientTransformation` (default `DEFAULT_OPTIMIZER`, Adam 1e-2),
+        acting on the unconstrained `y`.
+      n_steps: gradient steps (>= 1).
+      smoothing: optional `Smoothing` schedule of one untuned gain (e.g. `phi`).
+      progress: a progress line per step on stderr.
+      checkpoint_path: `.npz` file for atomic checkpoints of the iterate, optimiser state, best
+        iterate and history (every `checkpoint_every` steps, at the end, on Ctrl-C).
+      checkpoint_every: period in steps (None: at the end and on interrupt only).
+      resume: continue from `checkpoint_path` when it exists; the result equals the
+        uninterrupted run's.
+      callback: `callback(steps_done, info)` after each step, `info` a dict of this step's
+        `cost`, `true_cost`, `grad_norm`, `best`; raising `KeyboardInterrupt` acts like Ctrl-C.
+
+    Returns:
+      `RefineResult`; `true_cost_after <= true_cost_before` always.
+
+    Raises:
+      ValueError: bad `n_steps`, a start outside the box, a smoothed gain that is tuned or
+        unknown, or a checkpoint from another run.
+    """
+    optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
+    if not (isinstance(n_steps, int | np.integer) and n_steps >= 1):
+        raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+    n_steps = int(n_steps)
+    if checkpoint_every is not None and not (
+        isinstance(checkpoint_every, int) and checkpoint_every >= 1
+    ):
+        raise ValueError(
+            f"checkpoint_every must be None or an integer >= 1, got {checkpoint_every}"
+        )
+    if resume and checkpoint_path is None:
+        raise ValueError("resume=True requires checkpoint_path")
+    smooth_gain = None
+    if smoothing is not None:
+        smooth_gain = smoothing.gain
+        if smooth_gain not in gains0._fields:
+            raise ValueError(
+                f"smoothing gain {smooth_gain!r} is not a gain of {type(gains0).__name__} "
+                f"({list(gains0._fields)})"
+            )
+        if smooth_gain in space.names:
+            raise ValueError(f"smoothing gain {smooth_gain!r} is also tuned; pick an untuned gain")
+        if smoothing.kind not in ("linear", "geometric"):
+            raise ValueError(
+                f"smoothing.kind must be 'linear' or 'geometric', got {smoothing.kind!r}"
+            )
+        if not (0.0 < smoothing.fraction <= 1.0):
+            raise ValueError(f"smoothing.fraction must be in (0, 1], got {smoothing.fraction}")
+        if not smoothing.start > 0:
+            raise ValueError(f"smoothing.start must be > 0, got {smoothing.start}")
+
+    dtype = jnp.result_type(float)
+    base = as_float_gains(gains0)
+    x0 = np.asarray(from_gains(space, base))
+    _check_inside(space, x0, "refine: start")
+    true_smooth = None if smooth_gain is None else float(np.asarray(getattr(base, smooth_gain)))
+    static = dict(cost=cost, space=space, optimizer=optimizer, smooth_gain=smooth_gain)
+
+    def schedule(k):
+        if smoothing is None:
+            return jnp.asarray(np.nan, dtype)  # unused by the step; fixed abstract signature
+        return jnp.asarray(smoothing_value(smoothing, true_smooth, k, n_steps), dtype)
+
+    t0 = time.perf_counter()
+    y0 = to_unconstrained(space, jnp.asarray(x0, dtype))
+    opt_state = optimizer.init(y0)
+    true_cost_x = functools.partial(_true_cost_x, cost=cost, space=space)
+    true_before = float(true_cost_x(jnp.asarray(x0, dtype), base))
+    _step.lower(y0, opt_state, schedule(0), base, **static).compile()
+    compile_time_s = time.perf_counter() - t0
+
+    hist = np.full((4, n_steps), np.nan)
+    y = y0
+    best_cost, best_y, best_step = true_before, y0, -1
+    start = 0
+    message = ""
+    meta = {
+        "format": _CHECKPOINT_FORMAT,
+        "n_steps": n_steps,
+        "space": space.as_dict(),
+        "x0": x0.tolist(),
+        "smoothing": None if smoothing is None else dict(smoothing._asdict()),
+        "dtype": str(np.dtype(dtype)),
+    }
+
+    def tree(step):
+        return {
+            "y": y,
+            "opt_state": opt_state,
+            "best_y": best_y,
+            "best_cost": jnp.asarray(best_cost, dtype),
+            "best_step": jnp.asarray(best_step, jnp.int32),
+            "history": jnp.asarray(hist, dtype),
+            "step": jnp.asarray(step, jnp.int32),
+        }
+
+    def save(step):
+        extra = {"step": step, "stopped": message}
+        checkpoint_lib.save(checkpoint_path, tree(step), metadata={**meta, **extra})
+
+    if resume and os.path.exists(checkpoint_path):
+        saved = checkpoint_lib.load_metadata(checkpoint_path)
+        bad = [k for k, v in meta.items() if saved.get(k) != v]
+        if bad:
+            raise ValueError(
+                f"refine checkpoint {os.fspath(checkpoint_path)!r} does not match this run "
+                f"(differs in {bad}); remove it to start over"
+            )
+        loaded, _ = checkpoint_lib.load(checkpoint_path, tree(0))
+        y, opt_state, best_y = loaded["y"], loaded["opt_state"], loaded["best_y"]
+        best_cost = float(loaded["best_cost"])
+        best_step = int(loaded["best_step"])
+        hist = np.array(loaded["history"], dtype=float)  # writable copy
+        start = int(loaded["step"])
+        message = saved.get("stopped", "")  # a run stopped on a non-finite step stays stopped
+
+    bar = _RefineProgress(total=n_steps, desc="refine", start=start) if progress else None
+    k = start
+    t0 = time.perf_counter()
+    try:
+        while k < n_steps and not message:
+            s_val = schedule(k)
+            new_y, new_state, value, true_value, gnorm, finite = _step(
+                y, opt_state, s_val, base, **static
+            )
+            value, true_value, gnorm = float(value), float(true_value), float(gnorm)
+            hist[:, k] = (value, true_value, gnorm, float(s_val))
+            if true_value < best_cost:  # NaN compares False: never a best
+                best_cost, best_y, best_step = true_value, y, k
+            if not bool(finite):
+                message = (
+                    f"stopped at step {k}: non-finite cost or gradient (cost {value:.6g}, "
+                    f"|grad| {gnorm:.6g}); "
+                )
+                k += 1
+                break
+            y, opt_state = new_y, new_state
+            k += 1
+            if bar is not None:
+                bar.update(k, best_cost, true_value)
+            if callback is not None:
+                callback(
+                    k,
+                    {"cost": value, "true_cost": true_value, "grad_norm": gnorm, "best": best_cost},
+                )
+            if checkpoint_every is not None and k % checkpoint_every == 0:
+                save(k)
+        if not message:
+            # The last iterate has no step of its own: evaluate it too.
+            last = float(true_cost_x(from_unconstrained(space, y), base))
+            if last < best_cost:
+                best_cost, best_y, best_step = last, y, n_steps
+    except KeyboardInterrupt:
+        if checkpoint_path is not None:
+            save(k)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    if checkpoint_path is not None:
+        save(k)
+    run_time_s = time.perf_counter() - t0
+
+    # Recompute the winner with the program that gave `true_before`, so that both reported
+    # numbers are comparable to the last bit, and fall back to the start if it is not better.
+    if best_step >= 0:
+        x_best = from_unconstrained(space, best_y)
+        after = float(true_cost_x(x_best, base))
+        if not after < true_before:
+            best_step = -1
+    if best_step < 0:
+        gains, x_out, after = gains0, x0, true_before
+    else:
+        gains, x_out = to_gains(space, x_best, base), np.asarray(x_best)
+    improved = best_step >= 0
+    n_run = k
+    smoothed = (
+        "" if smoothing is None else f" (smoothing {smoothing.gain} from {smoothing.start:g})"
+    )
+    if improved:
+        message += (
+            f"true cost {true_before:.6g} -> {after:.6g} "
+            f"({100 * (after - true_before) / abs(true_before):+.3g} %), best at step "
+            f"{best_step} of {n_steps}{smoothed}"
+        )
+    else:
+        finite_hist = hist[1, :n_run][np.isfinite(hist[1, :n_run])]
+        lowest = float(np.min(finite_hist)) if finite_hist.size else float("nan")
+        message += (
+            f"no iterate beat the start's true cost {true_before:.6g} (lowest seen "
+            f"{lowest:.6g}){smoothed}; returned the start unchanged"
+        )
+    return RefineResult(
+        gains=gains,
+        x=np.asarray(x_out),
+        true_cost_before=true_before,
+        true_cost_after=after,
+        improved=improved,
+        best_step=best_step,
+        history=RefineHistory(*(hist[i, :n_run].copy() for i in range(4))),
+        y=np.asarray(y),
+        opt_state=opt_state,
+        n_steps_run=n_run,
+        message=message,
+        compile_time_s=compile_time_s,
+        run_time_s=run_time_s,
+    )
