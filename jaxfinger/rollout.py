@@ -12,6 +12,7 @@ state is frozen at its last finite value, `diverged` is set and `t_diverged` rec
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -108,14 +109,16 @@ def _rest_vector(plant: Plant, rigid: bool):
     return jnp.concatenate([st.q, st.theta, st.qd, st.thetad])
 
 
-def plant_eigenvalues(plant: Plant, rigid: bool = False) -> np.ndarray:
-    """Eigenvalues (1/s) of the plant linearised at its rest state, with zero input."""
-    jac = jax.jacfwd(_first_order_field(plant, rigid))(_rest_vector(plant, rigid))
-    return np.linalg.eigvals(np.asarray(jac, dtype=float))
+# The linearisations below run outside any user jit (in `resolve_config`, on every `simulate` /
+# `make_cost` call). Jitted once per (joint count, integrator, model), they cost about 0.3 ms
+# instead of 0.4 s op by op for `finger3()`, and a cold first call ~3x less.
+@functools.partial(jax.jit, static_argnames=("rigid",))
+def _field_jacobian(plant: Plant, rigid: bool):
+    return jax.jacfwd(_first_order_field(plant, rigid))(_rest_vector(plant, rigid))
 
 
-def step_spectral_radius(plant: Plant, h: float, integrator: str, rigid: bool = False) -> float:
-    """Spectral radius of one linearised integrator step of size `h`: > 1 means unstable."""
+@functools.partial(jax.jit, static_argnames=("integrator", "rigid"))
+def _step_jacobian(plant: Plant, h, integrator: str, rigid: bool):
     field = _first_order_field(plant, rigid)
     n = plants.n_joints(plant)
     k = n if rigid else 2 * n
@@ -126,7 +129,19 @@ def step_spectral_radius(plant: Plant, h: float, integrator: str, rigid: bool = 
         x, v = step_fn(accel, y[:k], y[k:], h)
         return jnp.concatenate([x, v])
 
-    jac = jax.jacfwd(one_step)(_rest_vector(plant, rigid))
+    return jax.jacfwd(one_step)(_rest_vector(plant, rigid))
+
+
+def plant_eigenvalues(plant: Plant, rigid: bool = False) -> np.ndarray:
+    """Eigenvalues (1/s) of the plant linearised at its rest state, with zero input."""
+    jac = _field_jacobian(plant, bool(rigid))
+    return np.linalg.eigvals(np.asarray(jac, dtype=float))
+
+
+def step_spectral_radius(plant: Plant, h: float, integrator: str, rigid: bool = False) -> float:
+    """Spectral radius of one linearised integrator step of size `h`: > 1 means unstable."""
+    integrators.get(integrator)  # a clear ValueError for an unknown name, before tracing
+    jac = _step_jacobian(plant, h, integrator, bool(rigid))
     return float(np.max(np.abs(np.linalg.eigvals(np.asarray(jac, dtype=float)))))
 
 
@@ -194,6 +209,8 @@ def resolve_config(
         if not rigid and plants.is_rigid(plant):
             raise ValueError("plant has infinite tendon_stiffness: use model='rigid'")
     n_steps = int(round(t_final / dt))
+    if n_steps < 2:
+        raise ValueError(f"t_final={t_final} s must be at least 2 control periods (dt={dt} s)")
     if substeps is None:
         if not concrete:
             raise ValueError("substeps=None needs a concrete plant; pass substeps explicitly")
@@ -385,8 +402,19 @@ def simulate(
     )
     if _is_concrete(scenario):
         scenarios.check(scenario, cfg.dt)
+    # One jit cache entry whatever the leaf types: Python floats (weakly typed, e.g.
+    # `default_gains`), NumPy scalars and arrays would otherwise each compile anew.
+    dtype = jnp.result_type(plant.jbar)
+    gains = _as_dtype(gains, dtype)
+    data = {k: v for k, v in scenario._asdict().items() if k != "key"}  # the key stays uint32
+    scenario = scenario._replace(**_as_dtype(data, dtype))
     fn = _simulate_jit if jit else _simulate
     return fn(plant, controller, gains, scenario, cfg)
+
+
+def _as_dtype(tree, dtype):
+    """Every leaf as a (strongly typed) array of `dtype`; `None` leaves stay `None`."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), tree)
 
 
 # --- cost-only path --------------------------------------------------------------------------
@@ -495,6 +523,7 @@ def make_cost(
     n = plants.n_joints(plant)
 
     def cost(gains):
+        controller.validate(gains)  # type and (for concrete values) ranges; tracers pass
         terms = rollout_cost_terms(plant, controller, gains, scenario, cfg, window, checkpoint)
         return objective_value(terms, objective, weights, n)
 

@@ -123,6 +123,9 @@ def combine(*parts: Disturbance) -> Disturbance:
         sine_set = float(np.max(np.abs(d.sine_amplitude))) != 0.0
         if sine_set and float(np.max(np.abs(out.sine_amplitude))) != 0.0:
             raise ValueError("combine: only one sinusoidal component is supported")
+        if np.any(d.constant) and np.any(out.constant):
+            if np.any(np.asarray(d.constant_time) != np.asarray(out.constant_time)):
+                raise ValueError("combine: constant components must share one constant_time")
         out = Disturbance(
             constant=out.constant + d.constant,
             constant_time=d.constant_time if np.any(d.constant) else out.constant_time,
@@ -265,7 +268,7 @@ def check(scen: Scenario, dt: float) -> Scenario:
                 f"scenario.disturbance.noise_hold={np.asarray(hold)} s must be a whole multiple "
                 f"(>= 1) of the control period dt={dt} s"
             )
-    if not isinstance(scen.inertia_scale, jax.core.Tracer):
-        if np.any(np.asarray(scen.disturbance.noise_std) < 0):
-            raise ValueError("scenario.disturbance.noise_std must be >= 0")
+    std = scen.disturbance.noise_std
+    if not isinstance(std, jax.core.Tracer) and np.any(np.asarray(std) < 0):
+        raise ValueError(f"scenario.disturbance.noise_std must be >= 0, got {np.asarray(std)}")
     return scen
