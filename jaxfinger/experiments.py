@@ -12,7 +12,9 @@ Pei & Cheng (Symmetry 2025, 17(4):560), Sec. 4, reproduced on a `jaxfinger` plan
 - an extra table: NA-SMC's two readings of `gamma1` and the NFTSM tanh surface on the Table 3
   scenario (PAPER_NOTES.md sec. 1-2 ask for both);
 - Figs. 5-6 (PSO) through the optional hook `pso_experiment`, run only when
-  `jaxfinger.tuning` exists.
+  `jaxfinger.tuning` exists; after it, the PSO-best NDO-NFTSM gains are run on the Table 2 and
+  Table 3 scenarios over the same seeds (`TUNED_EXPERIMENTS`, one compiled call) and added to
+  those tables beside the Table 1 gains.
 
 Each experiment is an `Experiment` (plain data: controllers, scenarios, inertia scales, whether
 it averages over seeds, metric window). `plan` expands experiments into `Run`s, `execute`
@@ -240,6 +242,29 @@ VARIANTS = Experiment(
 EXPERIMENTS: tuple[Experiment, ...] = (FIG07, TABLE2, FIG08, FIG09, FIG10, TABLE3, FIG11, VARIANTS)
 BY_NAME = {e.name: e for e in EXPERIMENTS}
 
+# NDO-NFTSM with the PSO-best (beta, k1, K), the other gains at Table 1. Run only after the PSO
+# experiment (its gains come from the `PSOOutcome`), so not part of `EXPERIMENTS`. Same
+# scenarios, inertias and seeds as Tables 2 and 3; the paper's optimum is its Table 1 gains, so
+# the paper's values for these rows are its NDO-NFTSM rows.
+NFTSM_PSO = ControllerSpec("NDO-NFTSM, PSO-tuned (ours)", "ndo_nftsm")
+TABLE2_PSO = TABLE2._replace(
+    name="table2_inertia_pso",
+    title="NDO-NFTSM, PSO-tuned, at 0.8, 1.0, 1.2 J0",
+    controllers=(NFTSM_PSO,),
+)
+TABLE3_PSO = TABLE3._replace(
+    name="table3_controllers_pso",
+    title="NDO-NFTSM, PSO-tuned, under Gaussian noise",
+    controllers=(NFTSM_PSO,),
+)
+TUNED_EXPERIMENTS: tuple[Experiment, ...] = (TABLE2_PSO, TABLE3_PSO)
+# Columns the tuned rows add to the Table 2 and Table 3 CSVs (only when PSO ran); a column
+# rather than a row keeps `table2_inertia.csv` at one row per inertia and
+# `table3_controllers.csv` at one row per Table 1 controller.
+PSO_PREFIX = "pso_tuned_"
+TABLE2_PSO_COLUMNS = ("mse_mean", "mse_std", "mae_mean", "mae_std", "n_diverged")
+TABLE3_PSO_COLUMNS = (*TABLE2_PSO_COLUMNS[:4], "chattering_index_mean_Nm", "n_diverged")
+
 
 class Settings(NamedTuple):
     """Settings of a reproduction (all recorded in `provenance.json`)."""
@@ -400,20 +425,29 @@ def execute(
     groups: Mapping[ControllerSpec, Sequence[Run]],
     cfg: rollout.SimConfig,
     *,
+    gains: Mapping[ControllerSpec, Any] | None = None,
     log: Callable[[str], None] | None = None,
 ) -> tuple[dict[Run, Trajectory], dict[str, float]]:
-    """Simulate every run, one compiled call per controller (Table 1 gains).
+    """Simulate every run, one compiled call per controller.
+
+    Args:
+      plant: nominal plant.
+      groups: runs by controller, from `plan`.
+      cfg: from `simulation_config`.
+      gains: gains pytree per controller; a controller not in it runs its Table 1 gains.
+      log: where the progress lines go (none if None).
 
     Returns:
       `(trajectories by run, wall time per controller in s)`.
     """
+    gains = {} if gains is None else gains
     out: dict[Run, Trajectory] = {}
     times: dict[str, float] = {}
     for i, (spec, runs) in enumerate(groups.items()):
         t0 = time.perf_counter()
         ctrl = spec.build()
         scens = [r.scenario.build(plant, seed=r.seed, inertia_scale=r.inertia_scale) for r in runs]
-        batch = simulate_batch(plant, ctrl, ctrl.default_gains, scens, cfg)
+        batch = simulate_batch(plant, ctrl, gains.get(spec, ctrl.default_gains), scens, cfg)
         for run, traj in zip(runs, unbatch(batch), strict=True):
             out[run] = traj
         times[f"simulate {spec.label}"] = elapsed = time.perf_counter() - t0
@@ -617,10 +651,11 @@ def analyse_transient(res_traj, s: Settings, seed: int) -> tuple[Table, dict]:
     return table, summary
 
 
-def analyse_table2(res_traj, seeds) -> tuple[Table, dict]:
+def analyse_table2_rows(res_traj, seeds, spec: ControllerSpec = NFTSM) -> tuple[list, dict]:
+    """Table 2 rows (one per inertia scale) and their `Stats` for one controller spec."""
     rows, summary = [], {}
     for f in TABLE2.inertia_scales:
-        ms = [run_metrics(res_traj[Run(NFTSM, INITIAL_ERROR, f, k)]) for k in seeds]
+        ms = [run_metrics(res_traj[Run(spec, INITIAL_ERROR, f, k)]) for k in seeds]
         mse, mae = stats([m["mse"] for m in ms]), stats([m["mae"] for m in ms])
         paper = PAPER_TABLE2.get(f, {})
         row = {
@@ -636,6 +671,12 @@ def analyse_table2(res_traj, seeds) -> tuple[Table, dict]:
         }
         rows.append(row)
         summary[f] = {"mse": mse, "mae": mae, "n_diverged": row["n_diverged"]}
+    return rows, summary
+
+
+def analyse_table2(res_traj, seeds) -> tuple[Table, dict]:
+    """Table 2 of the Table 1 NDO-NFTSM gains: the table and its `Stats` by inertia scale."""
+    rows, summary = analyse_table2_rows(res_traj, seeds)
     table = Table(
         TABLE2.name,
         "Table 2: NDO-NFTSM at 0.8, 1.0, 1.2 J0 (initial-error scenario)",
@@ -768,6 +809,133 @@ def analyse(
     return Results(s, plant, cfg, seeds, trajectories, tables, summaries)
 
 
+# --- PSO-tuned rows of Tables 2 and 3 ---------------------------------------------------------
+
+
+def tuned_gains(pso: PSOOutcome):
+    """NDO-NFTSM gains with the PSO-best values, the others at Table 1 (validated)."""
+    return NFTSM.build().gains(**pso.best_gains)
+
+
+def evaluate_tuned(
+    plant: Plant,
+    s: Settings,
+    cfg: rollout.SimConfig,
+    pso: PSOOutcome,
+    *,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict[Run, Trajectory], dict[str, float]]:
+    """Run the PSO-best NDO-NFTSM on the Table 2 and Table 3 scenarios over the tables' seeds.
+
+    All runs of `TUNED_EXPERIMENTS` (the Table 2 scenario at every inertia scale, then the
+    Table 3 scenario, every seed of `s`) go through `execute` as one compiled, vmapped batch.
+
+    Args:
+      plant: the nominal plant of the reproduction.
+      s: its settings (seeds and horizon as for Tables 2 and 3).
+      cfg: its `SimConfig` (the one Tables 2 and 3 ran with).
+      pso: the PSO outcome whose `best_gains` are evaluated.
+      log: where the progress lines go.
+
+    Returns:
+      `(trajectories by run, wall time in s)`, the runs keyed with `NFTSM_PSO`.
+    """
+    groups = plan(TUNED_EXPERIMENTS, seeds_of(s))
+    return execute(plant, groups, cfg, gains={NFTSM_PSO: tuned_gains(pso)}, log=log)
+
+
+def _with_columns(table: Table, values: Mapping[Any, Mapping[str, Any]], key, names) -> Table:
+    """`table` with `PSO_PREFIX` columns `names`, filled from `values[key(row)]` (else "")."""
+    columns = (*table.columns, *(PSO_PREFIX + n for n in names))
+    rows = tuple(
+        row | {PSO_PREFIX + n: values.get(key(row), {}).get(n, "") for n in names}
+        for row in table.rows
+    )
+    return table._replace(columns=columns, rows=rows)
+
+
+def analyse_tuned(res: Results, trajectories: Mapping[Run, Trajectory], pso: PSOOutcome) -> Results:
+    """Add the PSO-tuned NDO-NFTSM to Tables 2 and 3 (columns `pso_tuned_*`) and summaries.
+
+    Args:
+      res: the results of the Table 1 gains (from `analyse`).
+      trajectories: the runs of `evaluate_tuned`.
+      pso: the PSO outcome the gains came from.
+
+    Returns:
+      New `Results`: tables `table2_inertia` and `table3_controllers` with the `pso_tuned_*`
+      columns (Table 3: on the NDO-NFTSM row only), `summaries["tuned"]` with the gains, the
+      rows and `Stats` (`table2` by inertia scale, `table3` by spec), and the trajectories.
+    """
+    seeds = res.seeds
+    rows2, st2 = analyse_table2_rows(trajectories, seeds, NFTSM_PSO)
+    rows3, st3 = analyse_table3(trajectories, seeds, TABLE3_PSO)
+    tables = dict(res.tables)
+    tables[TABLE2.name] = _with_columns(
+        tables[TABLE2.name],
+        {r["inertia_scale"]: r for r in rows2},
+        lambda row: row["inertia_scale"],
+        TABLE2_PSO_COLUMNS,
+    )
+    tables[TABLE3.name] = _with_columns(
+        tables[TABLE3.name],
+        {NFTSM.label: rows3[0]},
+        lambda row: row["controller"],
+        TABLE3_PSO_COLUMNS,
+    )
+    tuned = {
+        "gains": {k: float(v) for k, v in pso.best_gains.items()},
+        "all_gains": gains_to_dict(tuned_gains(pso)),
+        "table2_rows": rows2,
+        "table3_rows": rows3,
+        "table2": st2,
+        "table3": st3,
+    }
+    return res._replace(
+        trajectories={**res.trajectories, **trajectories},
+        tables=tables,
+        summaries={**res.summaries, "tuned": tuned},
+    )
+
+
+def tuned_status(res: Results) -> str:
+    """The PSO-tuned rows in words: "run (...)" or "not run (why)"."""
+    return res.summaries.get("tuned_status", "not run (no PSO outcome)")
+
+
+def add_tuned_rows(
+    res: Results,
+    pso: PSOOutcome | None,
+    pso_status: str,
+    *,
+    log: Callable[[str], None] | None = None,
+) -> tuple[Results, dict[str, float]]:
+    """`evaluate_tuned` then `analyse_tuned` when PSO ran; else only a "not run" status.
+
+    A failure is reported in `summaries["tuned_status"]` rather than raised, so a long PSO run
+    still ends in a report.
+
+    Returns:
+      `(results, wall times in s)`.
+    """
+    if pso is None:
+        why = pso_status.removeprefix("not run (").removesuffix(")") if pso_status else ""
+        status = f"not run (no PSO outcome{'; ' + why if why else ''})"
+        return res._replace(summaries={**res.summaries, "tuned_status": status}), {}
+    try:
+        trajs, times = evaluate_tuned(res.plant, res.settings, res.config, pso, log=log)
+        res = analyse_tuned(res, trajs, pso)
+    except Exception as err:  # optional rows: a failure must not sink the report
+        status = f"not run (evaluation failed: {type(err).__name__}: {err})"
+        return res._replace(summaries={**res.summaries, "tuned_status": status}), {}
+    gains = ", ".join(f"{k}={fmt(v, 5)}" for k, v in pso.best_gains.items())
+    status = (
+        f"run (PSO-best {gains}, other gains Table 1; {len(res.seeds)} seeds "
+        f"{list(res.seeds)}, one compiled call of {len(trajs)} rollouts)"
+    )
+    return res._replace(summaries={**res.summaries, "tuned_status": status}), times
+
+
 # --- claims ------------------------------------------------------------------------------------
 
 
@@ -806,6 +974,19 @@ def pso_plateau(best_history: Sequence[float]) -> tuple[bool, float]:
 
 def _verdict(ok: bool) -> str:
     return "holds" if ok else "does not hold"
+
+
+def tuned_table3_words(res: Results) -> str:
+    """Claim 5: Table 3 mean MSE of the PSO-tuned vs the Table 1 NDO-NFTSM gains, in words."""
+    tuned = res.summaries.get("tuned")
+    if tuned is None:
+        return f"Table 3 with the tuned gains: {tuned_status(res)}"
+    a, b = tuned["table3"][NFTSM_PSO]["mse"], res.summaries["table3"][NFTSM]["mse"]
+    ratio = a.mean / b.mean if b.mean > 0 else math.nan
+    return (
+        f"Table 3 mean MSE over {len(res.seeds)} seeds: PSO-tuned {pm(a)} vs Table 1 gains "
+        f"{pm(b)} rad^2 (ratio {ratio:.3g})"
+    )
 
 
 def claims(res: Results, pso: PSOOutcome | None = None, pso_status: str = "") -> list[Claim]:
@@ -960,7 +1141,7 @@ def claims(res: Results, pso: PSOOutcome | None = None, pso_status: str = "") ->
                 + ", ".join(f"{k_}={fmt(v)}" for k_, v in pso.best_gains.items())
                 + f"; fitness {fmt(pso.best_fitness)} after {hist.size} iterations (Table 1 "
                 f"gains: {fmt(pso.table1_fitness)}); improvement over the plateau window "
-                f"{improvement:.2%}",
+                f"{improvement:.2%}; " + tuned_table3_words(res),
                 pso.description,
                 rule5,
                 _verdict(ok5),
@@ -1081,40 +1262,56 @@ def tables_markdown(res: Results, pso_status: str, pso: PSOOutcome | None = None
         "trends and rankings, not absolute values.",
         "",
     ]
+    tuned = res.summaries.get("tuned")
+    tuned_note = f"PSO-tuned rows ({NFTSM_PSO.label}): {tuned_status(res)}."
+    if tuned is not None:
+        tuned_note += (
+            " Same scenario, seeds and horizon as the Table 1 rows; the paper column of these "
+            "rows is the paper's NDO-NFTSM, whose Table 1 gains are its PSO optimum (beta "
+            f"{fmt(PAPER_PSO['beta'], 5)}, k1 {fmt(PAPER_PSO['k1'], 5)}, K "
+            f"{fmt(PAPER_PSO['K'], 5)}); CSV columns `{PSO_PREFIX}*`."
+        )
+
+    def errors(r):  # MSE paper, MSE ours, MAE paper, MAE ours
+        return [
+            _paper(r["paper_mse"]),
+            f"{fmt(r['mse_mean'])} ± {fmt(r['mse_std'], 2)}",
+            _paper(r["paper_mae"]),
+            f"{fmt(r['mae_mean'])} ± {fmt(r['mae_std'], 2)}",
+        ]
+
+    def row2(r, label):
+        return [label, *errors(r), f"{r['n_diverged']}/{r['n_seeds']}"]
+
+    def row3(r):
+        return [
+            r["controller"],
+            *errors(r),
+            fmt(r["chattering_index_mean_Nm"]),
+            f"{r['n_diverged']}/{r['n_seeds']}",
+        ]
+
     t2 = t[TABLE2.name]
-    lines += [f"## {t2.title}", "", t2.notes, ""]
+    lines += [f"## {t2.title}", "", t2.notes, "", tuned_note, ""]
+    rows = [row2(r, f"{r['inertia_scale']:g} J0") for r in t2.rows]
+    if tuned is not None:
+        rows += [
+            row2(r, f"{r['inertia_scale']:g} J0, {NFTSM_PSO.label}") for r in tuned["table2_rows"]
+        ]
     lines.append(
         markdown_table(
             ["inertia", "MSE paper", "MSE ours (rad^2)", "MAE paper", "MAE ours (rad)", "diverged"],
-            [
-                [
-                    f"{r['inertia_scale']:g} J0",
-                    _paper(r["paper_mse"]),
-                    f"{fmt(r['mse_mean'])} ± {fmt(r['mse_std'], 2)}",
-                    _paper(r["paper_mae"]),
-                    f"{fmt(r['mae_mean'])} ± {fmt(r['mae_std'], 2)}",
-                    f"{r['n_diverged']}/{r['n_seeds']}",
-                ]
-                for r in t2.rows
-            ],
+            rows,
         )
     )
     for key in (TABLE3.name, VARIANTS.name):
         tb = t[key]
         lines += ["", f"## {tb.title}", "", tb.notes, ""]
-        rows = []
-        for r in tb.rows:
-            rows.append(
-                [
-                    r["controller"],
-                    _paper(r["paper_mse"]),
-                    f"{fmt(r['mse_mean'])} ± {fmt(r['mse_std'], 2)}",
-                    _paper(r["paper_mae"]),
-                    f"{fmt(r['mae_mean'])} ± {fmt(r['mae_std'], 2)}",
-                    fmt(r["chattering_index_mean_Nm"]),
-                    f"{r['n_diverged']}/{r['n_seeds']}",
-                ]
-            )
+        if key == TABLE3.name:
+            lines += [tuned_note, ""]
+        rows = [row3(r) for r in tb.rows]
+        if key == TABLE3.name and tuned is not None:
+            rows += [row3(r) for r in tuned["table3_rows"]]
         lines.append(
             markdown_table(
                 [
@@ -1145,7 +1342,11 @@ def tables_markdown(res: Results, pso_status: str, pso: PSOOutcome | None = None
             markdown_table(
                 ["", *pso.names, "fitness (eq. 38)"],
                 [
-                    ["paper (its plant)", *[fmt(PAPER_PSO.get(n)) for n in pso.names], "3.988"],
+                    [
+                        "paper (its plant)",
+                        *[fmt(PAPER_PSO.get(n), 5) for n in pso.names],
+                        fmt(PAPER_PSO["fitness"], 5),
+                    ],
                     [
                         "ours: PSO best",
                         *[fmt(pso.best_gains[n]) for n in pso.names],
@@ -1306,8 +1507,9 @@ def reproduce(
       s: settings (default `settings()`); `settings(quick=True)` for a short run.
       stream: where the progress lines go (default `sys.stderr`).
       command: command line recorded in the provenance.
-      pso: run the PSO hook (Figs. 5-6) when `jaxfinger.tuning` exists; default: yes except
-        for quick runs (PSO takes longer than the whole quick reproduction).
+      pso: run the PSO hook (Figs. 5-6) when `jaxfinger.tuning` exists, then its best gains
+        on the Table 2 and Table 3 scenarios (`add_tuned_rows`); default: yes except for quick
+        runs (PSO takes longer than the whole quick reproduction).
 
     Returns:
       A `Reproduction` with the results, the claims, the written paths and the provenance.
@@ -1440,6 +1642,11 @@ def reproduce(
         )
     wall["pso"] = time.perf_counter() - t0
     log(f"pso: {pso_status}")
+    t0 = time.perf_counter()
+    res, tuned_wall = add_tuned_rows(res, pso, pso_status, log=log)
+    wall.update(tuned_wall)
+    wall["pso-tuned rows"] = time.perf_counter() - t0
+    log(f"pso-tuned rows: {tuned_status(res)}")
 
     t0 = time.perf_counter()
     cl = claims(res, pso, pso_status)
@@ -1479,7 +1686,16 @@ def reproduce(
                 "PSO_PLATEAU_ITERATIONS": PSO_PLATEAU_ITERATIONS,
                 "PSO_PLATEAU_TOL": PSO_PLATEAU_TOL,
             },
-            "pso": {"status": pso_status, "provenance": None if pso is None else pso.provenance},
+            "pso": {
+                "status": pso_status,
+                "provenance": None if pso is None else pso.provenance,
+                "tuned_rows": {
+                    "status": tuned_status(res),
+                    "controller": NFTSM_PSO.label,
+                    "gains": res.summaries.get("tuned", {}).get("all_gains"),
+                    "experiments": {e.name: e for e in TUNED_EXPERIMENTS},
+                },
+            },
         },
         seeds=list(seeds),
         wall_times=wall,

@@ -122,6 +122,18 @@ def test_tables_md_lists_every_table_and_the_pso_placeholder(reproduction):
     assert "PSO experiment: not run" in text
     assert "Jbar / J_liu" in text  # the scaled step is stated
     assert " ± " in text
+    # Without PSO the tuned rows of Tables 2 and 3 are not run, and say so (once per table).
+    assert text.count("PSO-tuned rows (NDO-NFTSM, PSO-tuned (ours)): not run (") == 2
+    assert "PSO-tuned (ours) |" not in text
+
+
+def test_tuned_columns_absent_without_pso(reproduction):
+    out = reproduction["out"]
+    for name in ("table2_inertia.csv", "table3_controllers.csv"):
+        header = _csv(out / name)[0].keys()
+        assert not [c for c in header if c.startswith(experiments.PSO_PREFIX)], name
+    tuned = _strict_json((out / "provenance.json").read_text())["parameters"]["pso"]["tuned_rows"]
+    assert tuned["status"].startswith("not run (") and tuned["gains"] is None
 
 
 def test_provenance_holds_the_parameters_actually_used(reproduction):
@@ -183,6 +195,47 @@ def test_claims_md_rows_and_verdicts_follow_the_tables(reproduction):
     # The stdout summary lists the same verdicts.
     for n, v in verdicts.items():
         assert re.search(rf"claim {re.escape(n)}\s+{v}", reproduction["stdout"]), n
+
+
+def test_reproduce_with_pso_adds_the_tuned_rows(tmp_path, monkeypatch):
+    """`--pso` with a stand-in PSO hook (the real one is slow): the tuned rows are written."""
+    hist = np.r_[np.linspace(10, 4, 12), np.full(18, 4.0)]
+    fake = experiments.PSOOutcome(
+        {"beta": 0.02, "k1": 30.0, "K": 80.0},
+        4.0,
+        hist,
+        hist + 1,
+        np.tile([0.02, 30.0, 80.0], (30, 1)),
+        ("beta", "k1", "K"),
+        "stand-in",
+        {},
+        table1_fitness=6.0,
+    )
+    monkeypatch.setattr(experiments, "pso_experiment", lambda plant, s: fake)
+    out = tmp_path / "pso"
+    argv = ["reproduce", "--quick", "--pso", "--t-final", "0.6", "--seeds", "2", "--out", str(out)]
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert cli.main(argv) == 0
+    t2 = _csv(out / "table2_inertia.csv")
+    assert [float(r["inertia_scale"]) for r in t2] == [0.8, 1.0, 1.2]
+    t3 = _csv(out / "table3_controllers.csv")
+    assert [r["controller"] for r in t3] == ["NDO-NFTSM", "NDO-ERLSMC", "NA-SMC", "NDO-PID"]
+    for r in [*t2, t3[0]]:
+        for c in ("mse_mean", "mse_std", "mae_mean", "mae_std"):
+            assert math.isfinite(float(r[experiments.PSO_PREFIX + c])), c
+        assert int(r["pso_tuned_n_diverged"]) == 0
+    assert all(r["pso_tuned_mse_mean"] == "" for r in t3[1:])
+    text = (out / "tables.md").read_text()
+    assert "| 1 J0, NDO-NFTSM, PSO-tuned (ours) | 0.0479 |" in text
+    assert "| NDO-NFTSM, PSO-tuned (ours) | 1.44e-04 |" in text
+    assert "| paper (its plant) | 0.01 | 15 | 40.205 | 3.988 |" in text
+    claims = (out / "claims.md").read_text()
+    assert re.search(r"Table 3 mean MSE over 2 seeds: PSO-tuned \S+ ± \S+ vs Table 1 gains", claims)
+    par = _strict_json((out / "provenance.json").read_text())["parameters"]
+    assert par["pso"]["tuned_rows"]["status"].startswith("run (PSO-best beta=0.02")
+    assert par["pso"]["tuned_rows"]["gains"]["k1"] == 30.0
+    assert (out / "table_pso.csv").is_file()
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # atomic writes
 
 
 # --- simulate ----------------------------------------------------------------------------------

@@ -4,6 +4,8 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import csv  # noqa: E402
+import io  # noqa: E402
 import math  # noqa: E402
 
 import jax.numpy as jnp  # noqa: E402
@@ -381,6 +383,7 @@ def test_pso_table_and_report_section():
     text = ex.tables_markdown(res, "run", out)
     assert "| ours: PSO best | 0.02 | 30 | 80 | 4 |" in text
     assert "| ours: Table 1 gains | 0.01 | 15 | 40.2 | 6 |" in text
+    assert "| paper (its plant) | 0.01 | 15 | 40.205 | 3.988 |" in text  # beside ours, in full
     assert "a plateau" in text
 
 
@@ -418,3 +421,131 @@ def _fake_tables():
         "table_transient": table("table_transient", ("controller", "mse")),
         "table_disturbances": table("table_disturbances", ("figure", "rms_error_rad")),
     }
+
+
+# --- PSO-tuned rows of Tables 2 and 3 -------------------------------------------------------------
+
+
+def _outcome(best=None):
+    hist = np.r_[np.linspace(10, 4, 12), np.full(18, 4.0)]
+    best = {"beta": 0.02, "k1": 30.0, "K": 80.0} if best is None else best
+    return ex.PSOOutcome(
+        best, 4.0, hist, hist + 1, np.tile([0.02, 30.0, 80.0], (30, 1)), tuple(best), "fake", {}
+    )
+
+
+def _csv_rows(table):
+    return list(csv.DictReader(io.StringIO(ex.table_csv(table))))
+
+
+def test_tuned_runs_are_the_table_runs_with_the_pso_gains():
+    seeds = (3, 4)
+    runs = ex.plan(ex.TUNED_EXPERIMENTS, seeds)
+    assert list(runs) == [ex.NFTSM_PSO]  # one controller: one compiled call
+    table1 = set(ex.experiment_runs(ex.TABLE2, seeds)) | set(ex.experiment_runs(ex.TABLE3, seeds))
+    tuned = {r._replace(controller=ex.NFTSM) for r in runs[ex.NFTSM_PSO]}
+    ndo = {r for r in table1 if r.controller == ex.NFTSM}
+    assert tuned == ndo and len(runs[ex.NFTSM_PSO]) == 2 + 3 * 2  # same scenarios and seeds
+    g = ex.tuned_gains(_outcome())
+    table1_gains = ex.NFTSM.build().default_gains
+    assert (float(g.beta), float(g.k1), float(g.K)) == (0.02, 30.0, 80.0)
+    assert float(g.k2) == table1_gains.k2 and float(g.gamma) == table1_gains.gamma
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    """Tuned rows on a 0.6 s horizon, 2 seeds, and Table 1-style tables from the same runs."""
+    s = ex.settings(quick=True, t_final=0.6, n_seeds=2)
+    plant = jf.plants.finger()
+    cfg = ex.simulation_config(plant, t_final=s.t_final, inertia_scales=ex.TABLE2.inertia_scales)
+    out = _outcome()
+    before = ex._simulate_batch._cache_size()
+    trajs, _ = ex.evaluate_tuned(plant, s, cfg, out)
+    compiled = ex._simulate_batch._cache_size() - before
+    # Tables of "Table 1" rows built from the very same runs: the tuned columns must equal them.
+    same = {r._replace(controller=ex.NFTSM): tr for r, tr in trajs.items()}
+    seeds = ex.seeds_of(s)
+    t2, _ = ex.analyse_table2(same, seeds)
+    rows3, st3 = ex.analyse_table3(same, seeds, ex.TABLE3._replace(controllers=(ex.NFTSM,)))
+    rows3 = [*rows3, dict(rows3[0], controller="NDO-PID")]
+    tables = _fake_tables() | {
+        t2.name: t2,
+        ex.TABLE3.name: ex._table3_table(rows3, "Table 3", ex.TABLE3.name, "notes"),
+    }
+    res = _results()._replace(settings=s, config=cfg, seeds=seeds, tables=tables)
+    res.summaries["table3"][ex.NFTSM] = st3[ex.NFTSM]
+    res.summaries["variants"] = {
+        c: {"mse": ex.stats([1.0]), "mae": ex.stats([1.0])}
+        for c in (ex.NASMC, ex.NASMC_MULTIPLY, ex.NFTSM, ex.NFTSM_TANH)
+    }
+    return {"res": res, "out": out, "trajs": trajs, "compiled": compiled, "plant": plant}
+
+
+def test_tuned_rows_simulate_the_pso_gains_in_one_compiled_call(tuned):
+    trajs, plant, res = tuned["trajs"], tuned["plant"], tuned["res"]
+    assert tuned["compiled"] <= 1
+    assert set(trajs) == set(ex.plan(ex.TUNED_EXPERIMENTS, res.seeds)[ex.NFTSM_PSO])
+    run = ex.Run(ex.NFTSM_PSO, ex.GAUSSIAN, 1.0, res.seeds[1])
+    ctrl = jf.controllers.get("ndo_nftsm")
+    scen = ex.GAUSSIAN.build(plant, seed=run.seed)
+    one = jf.simulate(
+        plant, ctrl, ex.tuned_gains(tuned["out"]), scen, t_final=0.6, substeps=res.config.substeps
+    )
+    np.testing.assert_allclose(trajs[run].q, np.asarray(one.q), rtol=1e-10, atol=1e-12)
+    for traj in trajs.values():
+        assert np.all(np.isfinite(traj.q)) and not bool(traj.diverged)
+
+
+def test_tuned_rows_are_added_to_tables_2_and_3(tuned):
+    res, out = tuned["res"], tuned["out"]
+    new, _ = ex.add_tuned_rows(res, out, "run")
+    assert ex.tuned_status(new).startswith("run (PSO-best beta=0.02, k1=30, K=80")
+    # CSV: one row per inertia / per Table 1 controller, as before, plus pso_tuned_* columns.
+    t2 = _csv_rows(new.tables[ex.TABLE2.name])
+    assert [float(r["inertia_scale"]) for r in t2] == [0.8, 1.0, 1.2]
+    for r in t2:
+        for c in ex.TABLE2_PSO_COLUMNS:
+            assert math.isfinite(float(r[ex.PSO_PREFIX + c])), c
+        # Same runs as the "Table 1" columns here, so the same numbers.
+        assert float(r["pso_tuned_mse_mean"]) == float(r["mse_mean"])
+        assert float(r["pso_tuned_mae_std"]) == float(r["mae_std"])
+    t3 = _csv_rows(new.tables[ex.TABLE3.name])
+    assert [r["controller"] for r in t3] == ["NDO-NFTSM", "NDO-PID"]
+    for c in ex.TABLE3_PSO_COLUMNS:
+        assert math.isfinite(float(t3[0][ex.PSO_PREFIX + c])), c
+        assert t3[1][ex.PSO_PREFIX + c] == ""  # only NDO-NFTSM is tuned
+    assert float(t3[0]["pso_tuned_mse_mean"]) == float(t3[0]["mse_mean"]) > 0
+    # Markdown: labelled rows, the paper's values beside ours.
+    text = ex.tables_markdown(new, "run", out)
+    assert "| 0.8 J0, NDO-NFTSM, PSO-tuned (ours) | 0.0523 |" in text
+    assert "| 1.2 J0, NDO-NFTSM, PSO-tuned (ours) | 0.0446 |" in text
+    assert "| NDO-NFTSM, PSO-tuned (ours) | 1.44e-04 |" in text
+    assert "PSO-tuned rows (NDO-NFTSM, PSO-tuned (ours)): run (" in text
+    # Claim 5 states the Table 3 MSE of the tuned gains vs the Table 1 gains (here: equal).
+    c5 = {c.number: c for c in ex.claims(new, out, "run")}["5"]
+    assert "Table 3 mean MSE over 2 seeds: PSO-tuned" in c5.ours and "(ratio 1)" in c5.ours
+    assert c5.verdict == "holds"  # the convergence rule is unchanged
+
+
+def test_tuned_rows_not_run_without_pso(tuned):
+    res = tuned["res"]
+    status = "not run (skipped: --quick without --pso, or --no-pso)"
+    new, wall = ex.add_tuned_rows(res, None, status)
+    assert wall == {} and "tuned" not in new.summaries
+    assert (
+        ex.tuned_status(new)
+        == "not run (no PSO outcome; skipped: --quick without --pso, or --no-pso)"
+    )
+    for name in (ex.TABLE2.name, ex.TABLE3.name):
+        assert new.tables[name] == res.tables[name]  # CSVs unchanged
+        assert not any(c.startswith(ex.PSO_PREFIX) for c in new.tables[name].columns)
+    text = ex.tables_markdown(new, status)
+    assert text.count("PSO-tuned rows (NDO-NFTSM, PSO-tuned (ours)): not run (") == 2
+    assert "PSO-tuned (ours) |" not in text
+    assert {c.number: c for c in ex.claims(new, None, status)}["5"].verdict == "not run"
+
+
+def test_tuned_rows_failure_is_reported_not_raised(tuned):
+    new, _ = ex.add_tuned_rows(tuned["res"], _outcome({"kk": 1.0}), "run")
+    assert ex.tuned_status(new).startswith("not run (evaluation failed: ValueError")
+    assert "tuned" not in new.summaries
