@@ -16,17 +16,14 @@ from typing import NamedTuple
 
 import jax
 
-from .. import observer
 from .._math import sat
+from ._ndo import ndo_controller
 from .base import (
     NONNEGATIVE,
     POSITIVE,
     Controller,
-    ControlOutput,
-    Nominal,
     Observation,
     SearchRange,
-    saturate,
     tracking_error,
 )
 
@@ -58,20 +55,9 @@ def control_law(gains: ERLSMCGains, jbar, obs: Observation, d_hat):
 
 
 def make() -> Controller:
-    def init(gains, nominal: Nominal, obs: Observation):
-        del gains, nominal
-        return observer.init(obs.qd)
-
-    def step(gains: ERLSMCGains, nominal: Nominal, state, obs: Observation):
-        state = observer.update(gains.K, nominal.jbar, state, obs.qd, nominal.dt)
-        tau, s = control_law(gains, nominal.jbar, obs, state.d_hat)
-        tau = saturate(tau, nominal)
-        return ControlOutput(tau, state.d_hat, s), observer.record_torque(state, tau)
-
-    return Controller(
+    return ndo_controller(
+        control_law,
         name="ndo_erlsmc",
-        init=init,
-        step=step,
         default_gains=ERLSMCGains(),
         bounds=BOUNDS,
         search_space=SEARCH_SPACE,

@@ -24,18 +24,15 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .. import observer
 from .._math import safe_abs_pow, sig, smooth_sign
+from ._ndo import ndo_controller
 from .base import (
     NONNEGATIVE,
     POSITIVE,
     Bound,
     Controller,
-    ControlOutput,
-    Nominal,
     Observation,
     SearchRange,
-    saturate,
     tracking_error,
 )
 
@@ -89,25 +86,15 @@ def control_law(gains: NFTSMGains, jbar, obs: Observation, d_hat, kind: str = "s
 def make(surface: str = "sig") -> Controller:
     if surface not in ("sig", "tanh"):
         raise ValueError(f"surface must be 'sig' or 'tanh', got {surface!r}")
-    surface_kind = surface
 
-    def init(gains: NFTSMGains, nominal: Nominal, obs: Observation):
-        del gains, nominal
-        return observer.init(obs.qd)
+    def law(gains, jbar, obs, d_hat):
+        return control_law(gains, jbar, obs, d_hat, surface)
 
-    def step(gains: NFTSMGains, nominal: Nominal, state, obs: Observation):
-        state = observer.update(gains.K, nominal.jbar, state, obs.qd, nominal.dt)
-        tau, s = control_law(gains, nominal.jbar, obs, state.d_hat, surface_kind)
-        tau = saturate(tau, nominal)
-        return ControlOutput(tau, state.d_hat, s), observer.record_torque(state, tau)
-
-    name = "ndo_nftsm" if surface_kind == "sig" else "ndo_nftsm_tanh"
-    return Controller(
-        name=name,
-        init=init,
-        step=step,
+    return ndo_controller(
+        law,
+        name="ndo_nftsm" if surface == "sig" else "ndo_nftsm_tanh",
         default_gains=NFTSMGains(),
         bounds=BOUNDS,
         search_space=SEARCH_SPACE,
-        description=f"NDO + nonsingular fast terminal SMC ({surface_kind} surface)",
+        description=f"NDO + nonsingular fast terminal SMC ({surface} surface)",
     )
