@@ -26,7 +26,27 @@ def safe_abs_pow(x, a):
     tiny = jnp.finfo(jnp.result_type(ax)).tiny
     positive = ax > tiny
     safe = jnp.where(positive, ax, 1.0)
-    return jnp.where(positive, safe**a, 0.0)
+    # exp(a log|x|) rather than `safe**a`: XLA:CPU's `power` also handles negative bases and
+    # integer exponents and costs ~4.6x `exp(a log x)` per element (float32, measured in
+    # docs/performance.md); the base is positive here. Same value to ~1 ulp per |a log x|.
+    return jnp.where(positive, jnp.exp(a * jnp.log(safe)), 0.0)
+
+
+def safe_abs_pow_pair(x, a, b):
+    """`(|x|^a, |x|^b)` sharing one `log|x|` (both gradient-safe at 0, as `safe_abs_pow`).
+
+    Args:
+      x: array, any shape.
+      a, b: exponents > 0, broadcastable to `x`.
+    """
+    ax = jnp.abs(x)
+    tiny = jnp.finfo(jnp.result_type(ax)).tiny
+    positive = ax > tiny
+    log_ax = jnp.log(jnp.where(positive, ax, 1.0))
+    return (
+        jnp.where(positive, jnp.exp(a * log_ax), 0.0),
+        jnp.where(positive, jnp.exp(b * log_ax), 0.0),
+    )
 
 
 def sig(x, a):

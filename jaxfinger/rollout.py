@@ -259,6 +259,12 @@ def _prepare(plant: Plant, controller: Controller, gains, scen: Scenario, cfg: S
     """True plant, nominal model, noise samples, initial carry and the scan body."""
     n = plants.n_joints(plant)
     dtype = jnp.result_type(plant.jbar)
+    # The plant's dtype rules: gains and scenario numbers of another precision (e.g. float64
+    # positions from a PSO under x64 with a float32 plant) are cast, so the scan carry is typed.
+    gains = _as_dtype(gains, dtype)
+    scen = scen._replace(
+        **_as_dtype({k: v for k, v in scen._asdict().items() if k != "key"}, dtype)
+    )
     true_plant = plants.scale_inertia(plant, scen.inertia_scale)
     nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, dtype))
     ref = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.reference)
@@ -340,7 +346,7 @@ def _prepare(plant: Plant, controller: Controller, gains, scen: Scenario, cfg: S
 
 def _simulate(plant, controller, gains, scen, cfg: SimConfig) -> Trajectory:
     carry0, body, dtype = _prepare(plant, controller, gains, scen, cfg)
-    final, rec = jax.lax.scan(body, carry0, jnp.arange(cfg.n_steps))
+    final, rec = jax.lax.scan(body, carry0, jnp.arange(cfg.n_steps, dtype=jnp.int32))
     return Trajectory(
         t=rec.t,
         q=rec.state.q,
@@ -464,7 +470,8 @@ def rollout_cost_terms(
 
     if checkpoint:
         cost_body = jax.checkpoint(cost_body)
-    (_, terms), _ = jax.lax.scan(cost_body, (carry0, terms0), jnp.arange(cfg.n_steps))
+    steps = jnp.arange(cfg.n_steps, dtype=jnp.int32)  # int64 counters slow XLA:CPU under x64
+    (_, terms), _ = jax.lax.scan(cost_body, (carry0, terms0), steps)
     return terms
 
 

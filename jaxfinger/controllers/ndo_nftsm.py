@@ -24,7 +24,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .._math import safe_abs_pow, sig, smooth_sign
+from .._math import safe_abs_pow, safe_abs_pow_pair, smooth_sign
 from ._ndo import ndo_controller
 from .base import (
     NONNEGATIVE,
@@ -69,16 +69,22 @@ SEARCH_SPACE = {
 
 def sliding_surface(gains: NFTSMGains, e, ed, kind: str = "sig"):
     """Sliding variable `s`, (n,): eq. (16) in the standard (`sig`) or paper (`tanh`) form."""
-    if kind == "tanh":
-        return e + gains.beta * safe_abs_pow(ed, gains.gamma) * jnp.tanh(ed)
-    return e + gains.beta * sig(ed, gains.gamma)
+    return _surface(gains, e, ed, safe_abs_pow(ed, gains.gamma), kind)
+
+
+def _surface(gains: NFTSMGains, e, ed, abs_ed_gamma, kind: str):
+    """`s = e + beta |e'|^gamma sign(e')` (`sig`) or `... tanh(e')` (`tanh`), given `|e'|^gamma`."""
+    switch = jnp.tanh(ed) if kind == "tanh" else jnp.sign(ed)
+    return e + gains.beta * abs_ed_gamma * switch
 
 
 def control_law(gains: NFTSMGains, jbar, obs: Observation, d_hat, kind: str = "sig"):
     """Unsaturated `tau = u_eq + u_ct` (N m, (n,)) and `s`, for a given estimate `d_hat`."""
     e, ed = tracking_error(obs)
-    s = sliding_surface(gains, e, ed, kind)
-    u_eq = jbar * (obs.qdd_ref + sig(ed, 2.0 - gains.gamma) / (gains.beta * gains.gamma)) + d_hat
+    # |e'|^gamma (surface) and |e'|^(2-gamma) (u_eq) from one log|e'|: the hot path of swarms.
+    pow_g, pow_2g = safe_abs_pow_pair(ed, gains.gamma, 2.0 - gains.gamma)
+    s = _surface(gains, e, ed, pow_g, kind)
+    u_eq = jbar * (obs.qdd_ref + pow_2g * jnp.sign(ed) / (gains.beta * gains.gamma)) + d_hat
     reaching = gains.k1 * s + gains.k2 * safe_abs_pow(s, gains.p) * smooth_sign(s, gains.phi)
     return u_eq + jbar * reaching, s
 
