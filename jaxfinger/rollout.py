@@ -261,10 +261,7 @@ def _prepare(plant: Plant, controller: Controller, gains, scen: Scenario, cfg: S
     dtype = jnp.result_type(plant.jbar)
     # The plant's dtype rules: gains and scenario numbers of another precision (e.g. float64
     # positions from a PSO under x64 with a float32 plant) are cast, so the scan carry is typed.
-    gains = _as_dtype(gains, dtype)
-    scen = scen._replace(
-        **_as_dtype({k: v for k, v in scen._asdict().items() if k != "key"}, dtype)
-    )
+    gains, scen = _cast_inputs(gains, scen, dtype)
     true_plant = plants.scale_inertia(plant, scen.inertia_scale)
     nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, dtype))
     ref = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.reference)
@@ -410,12 +407,15 @@ def simulate(
         scenarios.check(scenario, cfg.dt)
     # One jit cache entry whatever the leaf types: Python floats (weakly typed, e.g.
     # `default_gains`), NumPy scalars and arrays would otherwise each compile anew.
-    dtype = jnp.result_type(plant.jbar)
-    gains = _as_dtype(gains, dtype)
-    data = {k: v for k, v in scenario._asdict().items() if k != "key"}  # the key stays uint32
-    scenario = scenario._replace(**_as_dtype(data, dtype))
+    gains, scenario = _cast_inputs(gains, scenario, jnp.result_type(plant.jbar))
     fn = _simulate_jit if jit else _simulate
     return fn(plant, controller, gains, scenario, cfg)
+
+
+def _cast_inputs(gains, scen: Scenario, dtype):
+    """Gains and every scenario number as strongly typed `dtype` arrays; the key stays uint32."""
+    data = {k: v for k, v in scen._asdict().items() if k != "key"}
+    return _as_dtype(gains, dtype), scen._replace(**_as_dtype(data, dtype))
 
 
 def _as_dtype(tree, dtype):
