@@ -1,42 +1,71 @@
 """jaxfinger: differentiable simulation and tuning of tendon-driven finger controllers.
 
-import jaxfinger as jf
-plant = jf.plants.finger()
-ctrl = jf.controllers.get("ndo_nftsm")
-traj = jf.simulate(plant, ctrl, ctrl.default_gains, jf.scenarios.gaussian_noise())
-jf.metrics.mse(traj)
+    import jaxfinger as jf
+    plant = jf.plants.finger()
+    ctrl = jf.controllers.get("ndo_nftsm")
+    traj = jf.simulate(plant, ctrl, ctrl.default_gains, jf.scenarios.gaussian_noise())
+    jf.metrics.mse(traj)
+
+The layers, bottom up (each imports only the ones below it):
+
+    dynamics/     plants, integrators, stability of the time stepping
+    controllers/  the Controller interface, the observer, one file per control law, registry
+    sim/          SimConfig, scenarios and batches, the rollout scan, metrics, objectives
+    optim/        search spaces, PSO, gradient refinement, the host-loop driver, tuning
+    scale/        device sharding
+    io/           atomic files, checkpoints, provenance, progress lines
+    plotting/     matplotlib figures (no computation)
+    paper/        the paper's experiments, claims and report (the library knows nothing of it)
+    cli/          the `jaxfinger` command
+
+`import jaxfinger` loads the simulator only; the optimisers that need optax (`jf.refine`,
+`jf.tune`), the figures (matplotlib), the paper and the command line load on first use.
 """
 
 from importlib import import_module as _import_module
 
-from . import controllers, integrators, metrics, observer, plants, rollout, scenarios
+from . import controllers
 from .controllers import Controller
-from .plants import Plant, PlantState
-from .rollout import Trajectory, make_cost, rollout_cost_terms, simulate
-from .scenarios import Scenario
+from .dynamics import integrators, plants
+from .dynamics.plants import Plant, PlantState
+from .sim import metrics, rollout, scenarios
+from .sim.rollout import Trajectory, make_cost, rollout_cost_terms, simulate
+from .sim.scenarios import Scenario
 
 __version__ = "0.1.0"
 
-# Optional modules that land separately; import them when present.
-for _name in (
-    "pso",
-    "checkpoint",
-    "progress",
-    "sharding",
-    "tuning",
-    "refine",
-    "experiments",
-    "plotting",
-    "provenance",
-):
-    try:
-        globals()[_name] = _import_module(f".{_name}", __name__)
-    except ModuleNotFoundError as _err:  # pragma: no cover - only while a module is absent
-        if _err.name != f"{__name__}.{_name}":
-            raise
+# Public names that load on first use: name -> (module, attribute or None for the module).
+_LAZY = {
+    "observer": ("jaxfinger.controllers.observer", None),
+    "pso": ("jaxfinger.optim.pso", None),
+    "refine": ("jaxfinger.optim.refine", None),
+    "tuning": ("jaxfinger.optim.tuning", None),
+    "tune": ("jaxfinger.optim.tuning", "tune"),
+    "sharding": ("jaxfinger.scale.sharding", None),
+    "checkpoint": ("jaxfinger.io.checkpoint", None),
+    "progress": ("jaxfinger.io.progress", None),
+    "provenance": ("jaxfinger.io.provenance", None),
+    "plotting": ("jaxfinger.plotting", None),
+    "paper": ("jaxfinger.paper", None),
+    "experiments": ("jaxfinger.paper.experiments", None),
+}
 
-if "tuning" in globals():
-    tune = tuning.tune  # noqa: F821  (the design contract's `jf.tune`)
+
+def __getattr__(name):
+    try:
+        module, attr = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'jaxfinger' has no attribute {name!r}") from None
+    value = _import_module(module)
+    if attr is not None:
+        value = getattr(value, attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(__all__)
+
 
 __all__ = [
     "Controller",
@@ -48,11 +77,10 @@ __all__ = [
     "integrators",
     "make_cost",
     "metrics",
-    "observer",
     "plants",
     "rollout",
     "rollout_cost_terms",
     "scenarios",
     "simulate",
-    "tune",
+    *_LAZY,
 ]

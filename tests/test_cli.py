@@ -17,7 +17,7 @@ import pytest  # noqa: E402
 
 import jaxfinger as jf  # noqa: E402
 from jaxfinger import cli, experiments  # noqa: E402
-from jaxfinger.provenance import as_array  # noqa: E402
+from jaxfinger.io.provenance import as_array  # noqa: E402
 
 VERDICTS = {"holds", "does not hold", "not comparable", "not run"}
 

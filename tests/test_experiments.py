@@ -15,7 +15,7 @@ import pytest  # noqa: E402
 import jaxfinger as jf  # noqa: E402
 from jaxfinger import experiments as ex  # noqa: E402
 from jaxfinger import provenance  # noqa: E402
-from jaxfinger.rollout import Trajectory  # noqa: E402
+from jaxfinger.sim.rollout import Trajectory  # noqa: E402
 
 # --- experiments as data -----------------------------------------------------------------------
 
@@ -81,9 +81,10 @@ def test_plan_deduplicates_and_groups_by_controller():
 def test_stack_scenarios_broadcasts_per_joint_fields():
     plant = jf.plants.finger3()
     scens = [ex.STEP_SCALED.build(plant, seed=1), ex.SINE.build(plant, seed=2)]
-    batch = ex.stack_scenarios(scens, 3, jnp.float64)
+    batch = jf.sim.batch.stack(scens)  # per-joint and scalar fields: broadcast to (n,)
     assert batch.disturbance.constant.shape == (2, 3)
-    assert batch.inertia_scale.shape == (2, 3)
+    assert batch.disturbance.sine_amplitude.shape == (2, 3)
+    assert batch.inertia_scale.shape == (2,)
     assert batch.key.shape == (2, 2) and batch.key.dtype == jnp.uint32
     np.testing.assert_allclose(batch.disturbance.constant[0], ex.step_value_for(plant))
     np.testing.assert_allclose(batch.disturbance.sine_amplitude[1], [0.05] * 3)
@@ -92,17 +93,17 @@ def test_stack_scenarios_broadcasts_per_joint_fields():
 def test_simulate_batch_equals_a_loop_and_compiles_once():
     plant = jf.plants.finger()
     ctrl = jf.controllers.get("ndo_nftsm")
-    cfg = ex.simulation_config(plant, t_final=0.3, inertia_scales=(0.8, 1.2))
+    cfg = jf.rollout.simulation_config(plant, t_final=0.3, inertia_scales=(0.8, 1.2))
     scens = [
         ex.INITIAL_ERROR.build(plant, seed=0, inertia_scale=0.8),
         ex.GAUSSIAN.build(plant, seed=1, inertia_scale=1.2),
         ex.STEP_SCALED.build(plant, seed=2),
     ]
-    before = ex._simulate_batch._cache_size()
-    batch = ex.simulate_batch(plant, ctrl, ctrl.default_gains, scens, cfg)
+    before = jf.rollout._simulate_batch._cache_size()
+    batch = jf.rollout.simulate_batch(plant, ctrl, ctrl.default_gains, scens, cfg)
     gains2 = ctrl.gains(k1=20.0)
-    other = ex.simulate_batch(plant, ctrl, gains2, scens[::-1], cfg)  # new data, same shapes
-    assert ex._simulate_batch._cache_size() == before + 1
+    other = jf.rollout.simulate_batch(plant, ctrl, gains2, scens[::-1], cfg)  # new data, same shapes
+    assert jf.rollout._simulate_batch._cache_size() == before + 1
     for i, scen in enumerate(scens):
         one = jf.simulate(plant, ctrl, ctrl.default_gains, scen, t_final=0.3, substeps=cfg.substeps)
         for name in Trajectory._fields:
@@ -120,7 +121,7 @@ def test_simulate_batch_equals_a_loop_and_compiles_once():
 
 def test_simulation_config_is_stable_for_every_inertia():
     plant = jf.plants.finger()
-    cfg = ex.simulation_config(plant, t_final=1.0, inertia_scales=(0.8, 1.0, 1.2))
+    cfg = jf.rollout.simulation_config(plant, t_final=1.0, inertia_scales=(0.8, 1.0, 1.2))
     for f in (0.8, 1.0, 1.2):
         true = jf.plants.scale_inertia(plant, f)
         assert jf.rollout.step_spectral_radius(true, cfg.dt / cfg.substeps, "rk4") <= 1.0
@@ -129,12 +130,12 @@ def test_simulation_config_is_stable_for_every_inertia():
 def test_simulate_batch_rejects_bad_inputs():
     plant = jf.plants.finger()
     ctrl = jf.controllers.get("ndo_pid")
-    cfg = ex.simulation_config(plant, t_final=0.1)
+    cfg = jf.rollout.simulation_config(plant, t_final=0.1)
     bad = ex.GAUSSIAN.build(plant)._replace(inertia_scale=-1.0)
     with pytest.raises(ValueError, match="inertia_scale"):
-        ex.simulate_batch(plant, ctrl, ctrl.default_gains, [bad], cfg)
+        jf.rollout.simulate_batch(plant, ctrl, ctrl.default_gains, [bad], cfg)
     with pytest.raises(ValueError, match="kp"):
-        ex.simulate_batch(plant, ctrl, ctrl.default_gains._replace(kp=-1.0), [bad], cfg)
+        jf.rollout.simulate_batch(plant, ctrl, ctrl.default_gains._replace(kp=-1.0), [bad], cfg)
 
 
 # --- metric helpers ----------------------------------------------------------------------------
@@ -457,11 +458,11 @@ def tuned():
     """Tuned rows on a 0.6 s horizon, 2 seeds, and Table 1-style tables from the same runs."""
     s = ex.settings(quick=True, t_final=0.6, n_seeds=2)
     plant = jf.plants.finger()
-    cfg = ex.simulation_config(plant, t_final=s.t_final, inertia_scales=ex.TABLE2.inertia_scales)
+    cfg = jf.rollout.simulation_config(plant, t_final=s.t_final, inertia_scales=ex.TABLE2.inertia_scales)
     out = _outcome()
-    before = ex._simulate_batch._cache_size()
+    before = jf.rollout._simulate_batch._cache_size()
     trajs, _ = ex.evaluate_tuned(plant, s, cfg, out)
-    compiled = ex._simulate_batch._cache_size() - before
+    compiled = jf.rollout._simulate_batch._cache_size() - before
     # Tables of "Table 1" rows built from the very same runs: the tuned columns must equal them.
     same = {r._replace(controller=ex.NFTSM): tr for r, tr in trajs.items()}
     seeds = ex.seeds_of(s)

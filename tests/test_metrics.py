@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from jaxfinger import metrics  # noqa: E402
-from jaxfinger.rollout import Trajectory  # noqa: E402
+from jaxfinger.sim.rollout import Trajectory  # noqa: E402
 
 DT = 1e-3
 N = 3000  # 3 s

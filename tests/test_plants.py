@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from jaxfinger import integrators, plants  # noqa: E402
-from jaxfinger.plants import PlantState  # noqa: E402
+from jaxfinger.dynamics.plants import PlantState  # noqa: E402
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "integrator"))

@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from jaxfinger import cli  # noqa: E402
-from jaxfinger.provenance import as_array  # noqa: E402
+from jaxfinger.io.provenance import as_array  # noqa: E402
 
 
 def _load(path):

@@ -15,7 +15,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import jaxfinger as jf  # noqa: E402
-from jaxfinger import provenance, tune_cli, tuning  # noqa: E402
+from jaxfinger import cli, provenance, tuning  # noqa: E402
+from jaxfinger.paper import pso as paper_pso  # noqa: E402
 
 T = 0.3  # s: every rollout here is short; the same T everywhere lets compilations be reused
 NFTSM = jf.controllers.get("ndo_nftsm")
@@ -307,19 +308,11 @@ def test_sharded_tune_equals_unsharded_on_four_cpu_devices():
 # --- the command line ---------------------------------------------------------------------------
 
 
-def _cli_available() -> bool:
-    try:
-        from jaxfinger import cli  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def test_cli_writes_loadable_gains_and_provenance(plant, scen, tmp_path):
     out = tmp_path / "run"
     argv = ["tune", "--controller", "ndo_nftsm", "--particles", str(PARTICLES)]
     argv += ["--iterations", "2", "--refine-steps", "2", "--t-final", str(T), "--out", str(out)]
-    assert tune_cli.main([*argv, "--quiet"]) == 0
+    assert cli.main([*argv, "--quiet"]) == 0
     expected = {
         "best_gains.json",
         "tune_provenance.json",
@@ -346,21 +339,20 @@ def test_cli_writes_loadable_gains_and_provenance(plant, scen, tmp_path):
     rows = (out / "history.csv").read_text().strip().splitlines()
     assert rows[0].startswith("iteration,best_fitness,mean_fitness,best_beta")
     assert len(rows) == 1 + 2
-    if _cli_available():  # the round trip through `jaxfinger simulate --gains FILE`
-        from jaxfinger import cli
+    # the round trip through `jaxfinger simulate --gains FILE`
 
-        npz = tmp_path / "sim.npz"
-        rc = cli.main(
-            ["simulate", "--controller", "ndo_nftsm", "--gains", str(out / "best_gains.json")]
-            + ["--t-final", str(T), "--out", str(npz)]
-        )
-        assert rc == 0
-        with np.load(npz) as data:
-            sim_prov = json.loads(str(data["provenance"]))
-            e = data["q_ref"] - data["q"]
-            replayed = 0.999 * np.sum(np.abs(e)) * 1e-3 + 0.001 * np.sum(np.abs(data["tau"])) * 1e-3
-        assert sim_prov["parameters"]["gains"] == raw
-        np.testing.assert_allclose(replayed, prov["results"]["cost"], rtol=1e-9)
+    npz = tmp_path / "sim.npz"
+    rc = cli.main(
+        ["simulate", "--controller", "ndo_nftsm", "--gains", str(out / "best_gains.json")]
+        + ["--t-final", str(T), "--out", str(npz)]
+    )
+    assert rc == 0
+    with np.load(npz) as data:
+        sim_prov = json.loads(str(data["provenance"]))
+        e = data["q_ref"] - data["q"]
+        replayed = 0.999 * np.sum(np.abs(e)) * 1e-3 + 0.001 * np.sum(np.abs(data["tau"])) * 1e-3
+    assert sim_prov["parameters"]["gains"] == raw
+    np.testing.assert_allclose(replayed, prov["results"]["cost"], rtol=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -378,7 +370,7 @@ def test_cli_writes_loadable_gains_and_provenance(plant, scen, tmp_path):
     ],
 )
 def test_cli_bad_input_is_one_line_and_exit_2(extra, needle, tmp_path, capsys):
-    rc = tune_cli.main(["tune", *extra, "--out", str(tmp_path / "o"), "--quiet"])
+    rc = cli.main(["tune", *extra, "--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert len(err.splitlines()) == 1 and needle in err and err.startswith("jaxfinger tune: error")
@@ -388,19 +380,19 @@ def test_cli_bad_input_is_one_line_and_exit_2(extra, needle, tmp_path, capsys):
 
 
 def test_pso_experiment_quick_returns_the_report_data(tmp_path):
-    out = tuning.pso_experiment(quick=True, seed=0)
+    out = paper_pso.pso_experiment(quick=True, seed=0)
     hist = out["history"]
     n_it = out["settings"]["n_iterations"]
     assert len(hist["best_fitness"]) == n_it and len(hist["best_position"]) == n_it
     assert out["names"] == ["beta", "k1", "K"]
-    assert out["paper_optimum"] == tuning.PAPER_OPTIMUM
+    assert out["paper_optimum"] == paper_pso.PAPER_OPTIMUM
     assert out["cost_refined"] <= out["cost_tuned"] <= hist["best_fitness"][0]
     assert out["cost_tuned"] == pytest.approx(hist["best_fitness"][-1])
     assert out["compile_time_s"] > 0 and out["run_time_s"] > 0
     for label in ("table1", "tuned", "refined"):
         assert out["metrics"][label]["mse"] > 0
     json.dumps(out)  # JSON-ready as it stands
-    paths = tuning.plot_pso_experiment(out, tmp_path)
+    paths = paper_pso.plot_pso_experiment(out, tmp_path)
     assert [os.path.basename(p) for p in paths] == [
         "fig05_pso_fitness.png",
         "fig06_pso_parameters.png",

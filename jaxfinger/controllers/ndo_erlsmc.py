@@ -17,15 +17,8 @@ from typing import NamedTuple
 import jax
 
 from .._math import sat
-from ._ndo import ndo_controller
-from .base import (
-    NONNEGATIVE,
-    POSITIVE,
-    Controller,
-    Observation,
-    SearchRange,
-    tracking_error,
-)
+from .base import NONNEGATIVE, POSITIVE, Controller, Observation, SearchRange, tracking_error
+from .ndo import ndo_controller
 
 
 class ERLSMCGains(NamedTuple):

@@ -25,16 +25,8 @@ import jax
 import jax.numpy as jnp
 
 from .._math import safe_abs_pow, safe_abs_pow_pair, smooth_sign
-from ._ndo import ndo_controller
-from .base import (
-    NONNEGATIVE,
-    POSITIVE,
-    Bound,
-    Controller,
-    Observation,
-    SearchRange,
-    tracking_error,
-)
+from .base import NONNEGATIVE, POSITIVE, Bound, Controller, Observation, SearchRange, tracking_error
+from .ndo import ndo_controller
 
 
 class NFTSMGains(NamedTuple):

@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import jax
 
-from .. import observer
+from . import observer
 from .base import (
     NONNEGATIVE,
     POSITIVE,

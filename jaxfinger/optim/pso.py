@@ -56,8 +56,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from . import checkpoint
-from . import progress as progress_lib
+from ..io import checkpoint
+from ..io import progress as progress_lib
 
 __all__ = [
     "BOUNDS_MODES",

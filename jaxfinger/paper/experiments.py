@@ -34,9 +34,6 @@ and printed in `claims.md`; nothing here is tuned to make a claim hold.
 
 from __future__ import annotations
 
-import functools
-import importlib
-import importlib.util
 import math
 import os
 import sys
@@ -48,11 +45,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import controllers, metrics, plants, provenance, rollout, scenarios
-from .controllers.base import Controller, gains_to_dict
-from .plants import Plant
-from .rollout import Trajectory
-from .scenarios import Scenario
+from .. import controllers
+from ..controllers.base import Controller, gains_to_dict
+from ..dynamics import plants
+from ..dynamics.plants import Plant
+from ..io import files, provenance
+from ..sim import metrics, rollout, scenarios
+from ..sim.rollout import Trajectory
+from ..sim.scenarios import Scenario
 
 # Liu's textbook NDO plant, the paper's plant (PAPER_NOTES.md sec. 2): J = 1/133 kg m^2.
 J_LIU = 1.0 / 133.0
@@ -331,89 +331,6 @@ def plan(exps: Sequence[Experiment], seeds: Sequence[int]) -> dict[ControllerSpe
     return groups
 
 
-def stack_scenarios(scens: Sequence[Scenario], n_joints: int, dtype) -> Scenario:
-    """Stack concrete scenarios into one batched `Scenario` (leading batch axis).
-
-    Float fields are broadcast to `(n_joints,)` first, so scenarios with scalar and per-joint
-    fields stack; keys stack to `(B, 2)`.
-    """
-
-    def leaf(*xs):
-        arrs = [np.asarray(x) for x in xs]
-        if arrs[0].dtype == np.uint32:  # PRNG keys
-            return jnp.asarray(np.stack(arrs))
-        return jnp.asarray(
-            np.stack([np.broadcast_to(np.asarray(a, float), (n_joints,)) for a in arrs]), dtype
-        )
-
-    return jax.tree_util.tree_map(leaf, *scens)
-
-
-@functools.partial(jax.jit, static_argnames=("controller", "cfg"))
-def _simulate_batch(plant, controller, gains, scen_batch, cfg: rollout.SimConfig):
-    def one(scen):
-        return rollout.simulate(
-            plant,
-            controller,
-            gains,
-            scen,
-            t_final=cfg.n_steps * cfg.dt,
-            dt=cfg.dt,
-            substeps=cfg.substeps,
-            integrator=cfg.integrator,
-            model="rigid" if cfg.rigid else "flexible",
-            jit=False,
-        )
-
-    return jax.vmap(one)(scen_batch)
-
-
-def simulation_config(
-    plant: Plant,
-    *,
-    t_final: float,
-    dt: float = 1e-3,
-    integrator: str = "rk4",
-    inertia_scales: Sequence[float] = (1.0,),
-) -> rollout.SimConfig:
-    """The `SimConfig` for a batch: substeps stable for every inertia-scaled true plant."""
-    substeps = max(
-        rollout.recommended_substeps(
-            plants.scale_inertia(plant, f), dt, integrator, plants.is_rigid(plant)
-        )
-        for f in inertia_scales
-    )
-    return rollout.resolve_config(
-        plant, t_final=t_final, dt=dt, substeps=substeps, integrator=integrator, model="auto"
-    )
-
-
-def simulate_batch(
-    plant: Plant, controller: Controller, gains, scens: Sequence[Scenario], cfg: rollout.SimConfig
-) -> Trajectory:
-    """Simulate one controller on many scenarios in one compiled, vmapped call.
-
-    Args:
-      plant: nominal plant (each scenario's `inertia_scale` gives the true one).
-      controller: the controller (static).
-      gains: its gains pytree (an argument, never closed over).
-      scens: concrete scenarios (validated here), e.g. one per noise seed.
-      cfg: from `simulation_config` / `jf.rollout.resolve_config`.
-
-    Returns:
-      A `Trajectory` whose arrays have a leading batch axis `(B, ...)`.
-    """
-    controller.validate(gains)
-    for scen in scens:
-        scenarios.check(scen, cfg.dt)
-    dtype = jnp.result_type(plant.jbar)
-    batch = stack_scenarios(scens, plants.n_joints(plant), dtype)
-    # Default gains hold Python floats (weakly typed), `ctrl.gains(...)` arrays: normalise, or
-    # every new mix of leaf types would compile again.
-    gains = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), gains)
-    return _simulate_batch(plant, controller, gains, batch, cfg)
-
-
 def unbatch(batch: Trajectory) -> list[Trajectory]:
     """Split a batched `Trajectory` into NumPy trajectories, one per batch element."""
     arrays = [np.asarray(x) for x in batch]
@@ -447,7 +364,7 @@ def execute(
         t0 = time.perf_counter()
         ctrl = spec.build()
         scens = [r.scenario.build(plant, seed=r.seed, inertia_scale=r.inertia_scale) for r in runs]
-        batch = simulate_batch(plant, ctrl, gains.get(spec, ctrl.default_gains), scens, cfg)
+        batch = rollout.simulate_batch(plant, ctrl, gains.get(spec, ctrl.default_gains), scens, cfg)
         for run, traj in zip(runs, unbatch(batch), strict=True):
             out[run] = traj
         times[f"simulate {spec.label}"] = elapsed = time.perf_counter() - t0
@@ -1405,7 +1322,7 @@ class PSOOutcome(NamedTuple):
 
 
 def pso_outcome(result: Mapping[str, Any]) -> PSOOutcome:
-    """A `PSOOutcome` from the JSON-ready dict of `jaxfinger.tuning.pso_experiment`."""
+    """A `PSOOutcome` from the JSON-ready dict of `jaxfinger.paper.pso.pso_experiment`."""
     hist = result["history"]
     st = result.get("settings", {})
     words = ", ".join(
@@ -1424,23 +1341,19 @@ def pso_outcome(result: Mapping[str, Any]) -> PSOOutcome:
     )
 
 
-def pso_experiment(plant: Plant, s: Settings) -> PSOOutcome | None:
-    """Paper Figs. 5-6: PSO tuning of NDO-NFTSM's (beta, k1, K), via `jaxfinger.tuning`.
+def pso_experiment(plant: Plant, s: Settings) -> PSOOutcome:
+    """Paper Figs. 5-6: PSO tuning of NDO-NFTSM's (beta, k1, K) (`jaxfinger.paper.pso`).
 
-    Called by the reproduce runner only when the module `jaxfinger.tuning` exists; returns None
-    when it does not. PSO only (the paper's method): `refine_steps=0`, so the reproduction's
-    wall time stays bounded; `jaxfinger tune` runs the refinement.
+    PSO only (the paper's method): `refine_steps=0`, so the reproduction's wall time stays
+    bounded; `jaxfinger tune` runs the refinement.
     """
-    if importlib.util.find_spec(f"{__package__}.tuning") is None:
-        return None
-    tuning = importlib.import_module(f"{__package__}.tuning")
-    result = tuning.pso_experiment(plant, quick=s.quick, seed=s.seed, refine_steps=0)
+    from . import pso as paper_pso
+
+    result = paper_pso.pso_experiment(plant, quick=s.quick, seed=s.seed, refine_steps=0)
     return pso_outcome(result)
 
 
 def _run_pso(plant: Plant, s: Settings, enabled: bool) -> tuple[PSOOutcome | None, str]:
-    if importlib.util.find_spec(f"{__package__}.tuning") is None:
-        return None, "not run (tuning module absent)"
     if not enabled:
         return None, "not run (skipped: --quick without --pso, or --no-pso)"
     try:
@@ -1514,7 +1427,7 @@ def reproduce(
     Returns:
       A `Reproduction` with the results, the claims, the written paths and the provenance.
     """
-    from . import plotting  # matplotlib only when figures are drawn
+    from ..plotting import trajectories as plotting  # matplotlib only when figures are drawn
 
     s = settings() if s is None else s
     stream = sys.stderr if stream is None else stream
@@ -1523,10 +1436,10 @@ def reproduce(
     def log(msg):
         print(f"reproduce: {msg}", file=stream, flush=True)
 
-    out_dir = provenance.check_writable_dir(out_dir)
+    out_dir = files.check_writable_dir(out_dir)
     plant = plants.get(s.plant)
     seeds = seeds_of(s)
-    cfg = simulation_config(
+    cfg = rollout.simulation_config(
         plant,
         t_final=s.t_final,
         dt=s.dt,
@@ -1541,12 +1454,12 @@ def reproduce(
     trajectories, wall = execute(plant, groups, cfg, log=log)
     res = analyse(trajectories, s, plant, cfg, log=log)
 
-    files: list[str] = []
+    written: list[str] = []
 
     def write_text(name, text):
         path = os.path.join(out_dir, name)
-        provenance.atomic_write_text(path, text)
-        files.append(path)
+        files.atomic_write_text(path, text)
+        written.append(path)
 
     colors = {spec.label: plotting.controller_color(spec.build().name) for spec in PAPER_SPECS}
     joint_note = "" if plants.n_joints(plant) == 1 else " (joint 1)"
@@ -1556,7 +1469,7 @@ def reproduce(
         t0 = time.perf_counter()
         path = os.path.join(out_dir, name)
         plotting.save_figure(make(), path)
-        files.append(path)
+        written.append(path)
         wall[name] = time.perf_counter() - t0
         log(f"{name[:-4]}: {wall[name]:.1f} s")
 
@@ -1700,11 +1613,11 @@ def reproduce(
         seeds=list(seeds),
         wall_times=wall,
         command=command,
-        files=[os.path.basename(f) for f in files],
+        files=[os.path.basename(f) for f in written],
         verdicts={c.number: c.verdict for c in cl},
     )
     path = os.path.join(out_dir, "provenance.json")
     provenance.atomic_write_json(path, record)
-    files.append(path)
+    written.append(path)
     log(f"done in {wall['total']:.1f} s -> {out_dir}")
-    return Reproduction(res, cl, files, record)
+    return Reproduction(res, cl, written, record)

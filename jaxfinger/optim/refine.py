@@ -38,8 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import checkpoint as checkpoint_lib
-from . import progress as progress_lib
+from ..io import checkpoint as checkpoint_lib
+from ..io import progress as progress_lib
 from .tuning import SearchSpace, _check_inside, as_float_gains, from_gains, to_gains
 
 __all__ = [

@@ -14,15 +14,18 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import integrators, plants, scenarios
-from .controllers.base import Controller, Nominal, Observation
-from .plants import Plant, PlantState
+from ..controllers.base import Controller, Nominal, Observation
+from ..dynamics import integrators, plants
+from ..dynamics.plants import Plant, PlantState
+from . import scenarios
+from .batch import stack
 from .scenarios import Scenario
 
 _Q_LIMIT = 100.0  # rad: a finger past this has left any physical regime
@@ -421,6 +424,72 @@ def _cast_inputs(gains, scen: Scenario, dtype):
 def _as_dtype(tree, dtype):
     """Every leaf as a (strongly typed) array of `dtype`; `None` leaves stay `None`."""
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), tree)
+
+
+# --- batches of scenarios ----------------------------------------------------------------------
+
+
+@functools.partial(jax.jit, static_argnames=("controller", "cfg"))
+def _simulate_batch(plant, controller, gains, scen_batch, cfg: SimConfig):
+    def one(scen):
+        return simulate(
+            plant,
+            controller,
+            gains,
+            scen,
+            t_final=cfg.n_steps * cfg.dt,
+            dt=cfg.dt,
+            substeps=cfg.substeps,
+            integrator=cfg.integrator,
+            model="rigid" if cfg.rigid else "flexible",
+            jit=False,
+        )
+
+    return jax.vmap(one)(scen_batch)
+
+
+def simulation_config(
+    plant: Plant,
+    *,
+    t_final: float,
+    dt: float = 1e-3,
+    integrator: str = "rk4",
+    inertia_scales: Sequence[float] = (1.0,),
+) -> SimConfig:
+    """The `SimConfig` for a batch: substeps stable for every inertia-scaled true plant."""
+    substeps = max(
+        recommended_substeps(plants.scale_inertia(plant, f), dt, integrator, plants.is_rigid(plant))
+        for f in inertia_scales
+    )
+    return resolve_config(
+        plant, t_final=t_final, dt=dt, substeps=substeps, integrator=integrator, model="auto"
+    )
+
+
+def simulate_batch(
+    plant: Plant, controller: Controller, gains, scens: Sequence[Scenario], cfg: SimConfig
+) -> Trajectory:
+    """Simulate one controller on many scenarios in one compiled, vmapped call.
+
+    Args:
+      plant: nominal plant (each scenario's `inertia_scale` gives the true one).
+      controller: the controller (static).
+      gains: its gains pytree (an argument, never closed over).
+      scens: concrete scenarios (validated here), e.g. one per noise seed.
+      cfg: from `simulation_config` / `resolve_config`.
+
+    Returns:
+      A `Trajectory` whose arrays have a leading batch axis `(B, ...)`.
+    """
+    controller.validate(gains)
+    for scen in scens:
+        scenarios.check(scen, cfg.dt)
+    dtype = jnp.result_type(plant.jbar)
+    batch = stack(list(scens))
+    # Default gains hold Python floats (weakly typed), `ctrl.gains(...)` arrays: normalise, or
+    # every new mix of leaf types would compile again.
+    gains = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), gains)
+    return _simulate_batch(plant, controller, gains, batch, cfg)
 
 
 # --- cost-only path --------------------------------------------------------------------------

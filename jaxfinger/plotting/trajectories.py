@@ -18,8 +18,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import provenance
-from .rollout import Trajectory
+from ..io import files
+from ..sim.rollout import Trajectory
 
 __all__ = [
     "CONTROLLER_COLORS",
@@ -96,7 +96,7 @@ def _joint_suffix(traj: Trajectory, joint: int) -> str:
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> str:
     """Write `fig` to `path` (PNG unless the suffix says otherwise) atomically, `dpi` dpi."""
     path = os.fspath(path)
-    with provenance.atomic_path(path) as tmp:
+    with files.atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format=os.path.splitext(path)[1][1:] or "png")
     return path
 

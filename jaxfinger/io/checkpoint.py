@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from . import files
 
 __all__ = ["save", "load", "load_metadata"]
 
@@ -84,43 +85,14 @@ def save(path: str | os.PathLike, tree: Any, metadata: dict | None = None) -> No
     # Serialise first: a bad metadata dict must fail before a temporary file exists.
     arrays[_META_KEY] = np.asarray(json.dumps(header))
 
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp_path = tempfile.mkstemp(
-        dir=directory, prefix="." + os.path.basename(path) + ".", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            _write_npz(fh, arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp_path, path)
-    except BaseException:
-        # BaseException: a KeyboardInterrupt mid-write must not leave a stray temp file.
-        try:
-            os.unlink(tmp_path)
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_directory(directory)
+    with files.atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        _write_npz(fh, arrays)
+        fh.flush()
 
 
 def _write_npz(fh, arrays: dict[str, np.ndarray]) -> None:
     # A separate function so that tests can simulate a failure in the middle of a write.
     np.savez(fh, **arrays)
-
-
-def _fsync_directory(directory: str) -> None:
-    """Makes the rename durable; best effort (not possible on every platform)."""
-    try:
-        dir_fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
 
 
 def _read_header(npz) -> dict:

@@ -1,7 +1,7 @@
 """Figures of a tuning run (matplotlib only, no computation): paper Figs. 5-6, refinement.
 
 Uses `matplotlib.figure.Figure` directly (no pyplot, so no global backend or figure state) and
-writes every file atomically (`jaxfinger.provenance.atomic_path`).
+writes every file atomically (`jaxfinger.io.files.atomic_path`).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from .provenance import atomic_path
+from ..io.files import atomic_path
 
 __all__ = [
     "fitness_figure",

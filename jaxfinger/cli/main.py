@@ -114,7 +114,9 @@ def _add_simulate(sub) -> argparse.ArgumentParser:
 
 
 def _names_listing() -> str:
-    from . import controllers, integrators, plants, scenarios
+    from .. import controllers
+    from ..dynamics import integrators, plants
+    from ..sim import scenarios
 
     options = {"ndo_nftsm": "surface=sig|tanh", "na_smc": "adaptation=divide|multiply"}
     lines = [f"plants: {', '.join(plants.PRESETS)}", "controllers:"]
@@ -194,7 +196,7 @@ def load_gains(spec: str, controller) -> Any:
 def _build_scenario(name: str, seed: int):
     import jax
 
-    from . import scenarios
+    from ..sim import scenarios
 
     scen = scenarios.get(name)
     return scen._replace(key=jax.random.PRNGKey(seed))
@@ -210,8 +212,11 @@ def _run_simulate(args) -> int:
         raise CLIError(f"--seed must be >= 0, got {args.seed}")
     if not (math.isfinite(args.t_final) and args.t_final > 0):
         raise CLIError(f"--t-final must be a finite number > 0 s, got {args.t_final}")
-    from . import controllers, metrics, plants, provenance, rollout
-    from .controllers.base import gains_to_dict
+    from .. import controllers
+    from ..controllers.base import gains_to_dict
+    from ..dynamics import plants
+    from ..io import files, provenance
+    from ..sim import metrics, rollout
 
     try:
         plant = plants.get(args.plant)
@@ -227,8 +232,8 @@ def _run_simulate(args) -> int:
             integrator=args.integrator,
             model="auto",
         )
-        out = provenance.check_writable_file(args.out)
-        plot = None if args.plot is None else provenance.check_writable_file(args.plot)
+        out = files.check_writable_file(args.out)
+        plot = None if args.plot is None else files.check_writable_file(args.plot)
     except (ValueError, OSError) as err:
         raise CLIError(err) from None
 
@@ -286,10 +291,10 @@ def _run_simulate(args) -> int:
         summary=summary,
     )
     arrays = {name: getattr(traj, name) for name in traj._fields}
-    provenance.atomic_savez(out, **arrays, provenance=provenance.dumps(record))
+    files.atomic_savez(out, **arrays, provenance=provenance.dumps(record))
     print(f"wrote {out}")
     if plot is not None:
-        from . import plotting
+        from ..plotting import trajectories as plotting
 
         fig = plotting.trajectory_figure(
             traj,
@@ -341,7 +346,8 @@ def _add_reproduce(sub) -> argparse.ArgumentParser:
 
 
 def _run_reproduce(args) -> int:
-    from . import experiments, provenance
+    from ..io import files
+    from ..paper import experiments
 
     overrides: dict[str, Any] = {"plant": args.plant, "seed": args.seed}
     if args.seeds is not None:
@@ -352,7 +358,7 @@ def _run_reproduce(args) -> int:
         overrides["t_final"] = args.t_final
     try:
         s = experiments.settings(quick=args.quick, **overrides)
-        out = provenance.check_writable_dir(args.out)
+        out = files.check_writable_dir(args.out)
     except (ValueError, OSError) as err:
         raise CLIError(err) from None
     command = [PROG, *(sys.argv[1:] if args.argv is None else args.argv)]
@@ -368,7 +374,7 @@ def _run_reproduce(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The `jaxfinger` parser with every available subcommand."""
-    from . import __version__
+    from .. import __version__
 
     parser = _Parser(
         prog=PROG,
@@ -378,13 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_simulate(sub)
     _add_reproduce(sub)
-    try:
-        from .tune_cli import add_parser as _add_tune
-    except ModuleNotFoundError as err:  # the tune subcommand lands separately
-        if err.name != f"{__package__}.tune_cli":
-            raise
-    else:
-        _add_tune(sub)
+    from .tune import add_parser as _add_tune
+
+    _add_tune(sub)
     return parser
 
 

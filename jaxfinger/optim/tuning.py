@@ -29,7 +29,6 @@ Fair comparison of controllers (`tune_all`): same plant, same batch (same seeds)
 from __future__ import annotations
 
 import collections
-import dataclasses
 import hashlib
 import math
 import os
@@ -40,42 +39,32 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import controllers as controllers_lib
-from . import plants as plants_lib
-from . import pso, rollout, scenarios
-from .controllers.base import Controller
-from .plants import Plant
-from .scenarios import Scenario
+from .. import controllers as controllers_lib
+from ..controllers.base import Controller
+from ..dynamics import plants as plants_lib
+from ..dynamics.plants import Plant
+from ..sim import rollout, scenarios
+from ..sim.batch import ScenarioBatch, as_batch, batch_size, index, stack_batch
+from . import pso
 
 __all__ = [
     "AGGREGATES",
     "DISTURBANCE_KINDS",
-    "PAPER_OPTIMUM",
-    "ScenarioBatch",
     "SearchSpace",
     "TuneResult",
     "aggregate_costs",
-    "as_batch",
     "as_float_gains",
-    "batch_size",
     "describe_batch",
     "from_gains",
     "make_objective",
-    "pso_experiment",
     "robust_batch",
     "search_space",
-    "stack_batch",
     "to_gains",
     "tune",
     "tune_all",
 ]
 
 AGGREGATES = ("mean", "worst", "cvar")
-
-# Paper Sec. 4 (Figs. 5-6): the PSO optimum of NDO-NFTSM and its fitness (eq. 38) on the
-# paper's plant. beta, k1 and K coincide with Table 1.
-PAPER_OPTIMUM = {"beta": 0.010, "k1": 15.0, "K": 40.205, "fitness": 3.988}
-
 
 # --- search spaces -----------------------------------------------------------------------------
 
@@ -233,81 +222,6 @@ def _check_inside(space: SearchSpace, x: np.ndarray, what: str) -> None:
             raise ValueError(f"{what} gain {name}={x[i]} is outside its search range [{lo}, {hi}]")
 
 
-# --- scenario batches --------------------------------------------------------------------------
-
-
-class ScenarioBatch(NamedTuple):
-    """`B` (true plant, scenario) pairs: every leaf carries a leading batch axis of size `B`.
-
-    The nominal plant the controllers know (its `jbar`, torque limit) is the one given to
-    `make_objective`; the batch's plants are the *true* plants (e.g. another tendon stiffness),
-    and `scenario.inertia_scale` scales their inertia on top (Table 2's 0.8-1.2 J0).
-    """
-
-    plant: Plant  # leaves (B, n) (gravity (B,))
-    scenario: Scenario  # leaves (B, ...) ; key (B, 2)
-
-
-def batch_size(batch: ScenarioBatch) -> int:
-    return int(np.shape(batch.scenario.inertia_scale)[0])
-
-
-def _stack(items: Sequence[Any]):
-    """Stack pytrees of numbers, broadcasting each leaf to the common shape over the items."""
-
-    def stack_leaf(*leaves):
-        arrays = [np.asarray(v) for v in leaves]
-        shape = np.broadcast_shapes(*(a.shape for a in arrays))
-        dtype = np.result_type(*arrays)
-        return jnp.asarray(np.stack([np.broadcast_to(a, shape).astype(dtype) for a in arrays]))
-
-    return jax.tree.map(stack_leaf, *items)
-
-
-def stack_batch(plants: Plant | Sequence[Plant], scenario_list: Sequence[Scenario]):
-    """Build a `ScenarioBatch` from a plant (shared) or one plant per scenario, and scenarios.
-
-    A scenario without a key gets `PRNGKey(0)`, as `simulate` would use.
-    """
-    scenario_list = list(scenario_list)
-    if not scenario_list:
-        raise ValueError("a scenario batch needs at least one scenario")
-    if isinstance(plants, Plant):
-        plants = [plants] * len(scenario_list)
-    plants = list(plants)
-    if len(plants) != len(scenario_list):
-        raise ValueError(f"got {len(plants)} plants for {len(scenario_list)} scenarios")
-    keyed = [s._replace(key=jax.random.PRNGKey(0)) if s.key is None else s for s in scenario_list]
-    if any(jnp.issubdtype(jnp.asarray(s.key).dtype, jax.dtypes.prng_key) for s in keyed):
-        keyed = [
-            s._replace(key=jax.random.key_data(s.key))
-            if jnp.issubdtype(jnp.asarray(s.key).dtype, jax.dtypes.prng_key)
-            else s
-            for s in keyed
-        ]
-    return ScenarioBatch(_stack(plants), _stack(keyed))
-
-
-def as_batch(plant: Plant, scenario_or_batch) -> ScenarioBatch:
-    """A `ScenarioBatch` from a single `Scenario` (B = 1), a list of them, or a batch."""
-    if isinstance(scenario_or_batch, ScenarioBatch):
-        return scenario_or_batch
-    if isinstance(scenario_or_batch, Scenario):
-        return stack_batch(plant, [scenario_or_batch])
-    if isinstance(scenario_or_batch, Sequence) and all(
-        isinstance(s, Scenario) for s in scenario_or_batch
-    ):
-        return stack_batch(plant, scenario_or_batch)
-    raise ValueError(
-        "scenarios must be a Scenario, a list of Scenarios or a ScenarioBatch, got "
-        f"{type(scenario_or_batch).__name__}"
-    )
-
-
-def _index(tree, i: int):
-    return jax.tree.map(lambda x: x[i], tree)
-
-
 def _step_value_default(plant: Plant) -> float:
     # A step of 1/9 of the torque limit: the paper's -5 N m exceeds the finger's 0.9 N m limit
     # (ASSUMPTION: a finger-scale analogue of Fig. 8).
@@ -395,7 +309,7 @@ def describe_batch(plant: Plant, batch: ScenarioBatch) -> list[str]:
     labels = []
     ks0 = np.asarray(plant.tendon_stiffness)
     for i in range(batch_size(batch)):
-        p, s = _index(batch.plant, i), _index(batch.scenario, i)
+        p, s = index(batch.plant, i), index(batch.scenario, i)
         d = s.disturbance
         parts = [f"J x{float(s.inertia_scale):g}"]
         ks = np.asarray(p.tendon_stiffness)
@@ -470,9 +384,9 @@ def _resolve_batch_config(
     chosen = cfg.substeps
     seen = set()
     for i in range(batch_size(batch)):
-        scenarios.check(_index(batch.scenario, i), cfg.dt)
+        scenarios.check(index(batch.scenario, i), cfg.dt)
         true_plant = plants_lib.scale_inertia(
-            _index(batch.plant, i), _index(batch.scenario.inertia_scale, i)
+            index(batch.plant, i), index(batch.scenario.inertia_scale, i)
         )
         true_plant = plants_lib.check(true_plant._replace(jbar=plant.jbar))
         fingerprint = tuple(np.asarray(x).tobytes() for x in true_plant)
@@ -803,7 +717,7 @@ def tune(
     refine_path = None if checkpoint_dir is None else os.path.join(checkpoint_dir, "refine.npz")
     evaluate = None
     if sharded:
-        from . import sharding
+        from ..scale import sharding
 
         evaluate = sharding.shard_evaluate(jax.vmap(f))
     pso_callback = None if callback is None else (lambda it, state, row: callback("pso", it))
@@ -908,142 +822,3 @@ def tune_all(
     return {
         name: tune(plant, name, scenario_or_batch, key=key, **kwargs) for name in controller_names
     }
-
-
-# --- the paper's PSO experiment (Sec. 4, Figs. 5-6) ----------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class _ExperimentSettings:
-    n_particles: int
-    n_iterations: int
-    t_final: float
-    refine_steps: int
-
-
-def _experiment_settings(quick: bool) -> _ExperimentSettings:
-    if quick:
-        return _ExperimentSettings(n_particles=6, n_iterations=4, t_final=1.0, refine_steps=3)
-    return _ExperimentSettings(n_particles=20, n_iterations=30, t_final=6.0, refine_steps=60)
-
-
-def pso_experiment(
-    plant: Plant | None = None,
-    *,
-    quick: bool = False,
-    seed: int = 0,
-    refine_steps: int | None = None,
-    progress: bool = False,
-) -> dict:
-    """The paper's PSO tuning of NDO-NFTSM (Sec. 4, Figs. 5-6) on our plant, as data.
-
-    Settings: 20 particles, 30 iterations, inertia 0.9 -> 0.4, c1 = 0.8, c2 = 0.5 (the paper's),
-    tuning `beta, k1, K` on the Table 3 scenario (`gaussian_noise(seed)`, 6 s, 1 ms, RK4) with
-    the eq. (38) cost (`w1 = 0.999`, `w2 = 0.001`, ASSUMPTION). Then gradient refinement
-    (Adam 1e-2 in the logit reparametrisation, `refine_steps`, annealing the reaching boundary
-    layer `phi` from 0.01 rad to its true value 0). `quick`: 6 particles, 4 iterations, 1 s,
-    3 refinement steps (a smoke test of the pipeline, not a result).
-
-    Args:
-      plant: default `jf.plants.finger()`.
-      quick: shrink the settings.
-      seed: noise seed of the scenario and PSO key `PRNGKey(seed)`.
-      refine_steps: override the refinement budget.
-      progress: progress lines on stderr.
-
-    Returns:
-      JSON-ready dict: `settings`, `names`, `history` (`best_fitness`, `mean_fitness` per
-      iteration, `best_position` per iteration), `best_gains`, `refined_gains`,
-      `paper_optimum`, `cost_table1`, `cost_tuned`, `cost_refined`, `metrics` (MSE/MAE of the
-      Table 1, tuned and refined gains), `compile_time_s`, `run_time_s` (PSO), `refine_*`
-      times. Draw Figs. 5-6 with `plot_pso_experiment`.
-    """
-    from . import metrics
-    from . import refine as refine_lib
-
-    plant = plants_lib.finger() if plant is None else plant
-    cfg = _experiment_settings(quick)
-    steps = cfg.refine_steps if refine_steps is None else int(refine_steps)
-    ctrl = controllers_lib.get("ndo_nftsm")
-    scen = scenarios.gaussian_noise(seed=seed)
-    smoothing = refine_lib.Smoothing(gain="phi", start=0.01, fraction=0.7)
-    res = tune(
-        plant,
-        ctrl,
-        scen,
-        key=jax.random.PRNGKey(seed),
-        n_particles=cfg.n_particles,
-        n_iterations=cfg.n_iterations,
-        refine_steps=steps,
-        smoothing=smoothing,
-        t_final=cfg.t_final,
-        progress=progress,
-    )
-    hist = res.pso_result.history
-    names = list(res.space.names)
-
-    def gains_dict(g):
-        return {n: float(np.asarray(getattr(g, n))) for n in names}
-
-    pso_gains = to_gains(res.space, res.pso_result.best_position, res.objective.base_gains)
-    table = {}
-    for label, g in (("table1", ctrl.default_gains), ("tuned", pso_gains), ("refined", res.gains)):
-        traj = rollout.simulate(plant, ctrl, as_float_gains(g), scen, t_final=cfg.t_final)
-        table[label] = {
-            "mse": float(metrics.mse(traj)),
-            "mae": float(metrics.mae(traj)),
-            "paper_cost": float(metrics.paper_cost(traj)),
-            "chattering_index": float(metrics.chattering_index(traj)),
-            "diverged": bool(traj.diverged),
-        }
-    rr = res.refine_result
-    return {
-        "settings": {
-            **res.settings,
-            "quick": quick,
-            "seed": seed,
-            "scenario": "gaussian_noise",
-            "smoothing": dict(smoothing._asdict()),
-        },
-        "names": names,
-        "history": {
-            "best_fitness": np.asarray(hist.best_fitness).tolist(),
-            "mean_fitness": np.asarray(hist.mean_fitness).tolist(),
-            "best_position": np.asarray(hist.best_position).tolist(),
-        },
-        "best_gains": gains_dict(pso_gains),
-        "refined_gains": gains_dict(res.gains),
-        "paper_optimum": dict(PAPER_OPTIMUM),
-        "cost_table1": res.cost_default_gains,
-        "cost_tuned": res.cost_pso,
-        "cost_refined": res.cost,
-        "metrics": table,
-        "compile_time_s": res.pso_result.compile_time_s,
-        "run_time_s": res.pso_result.run_time_s,
-        "refine_compile_time_s": None if rr is None else rr.compile_time_s,
-        "refine_run_time_s": None if rr is None else rr.run_time_s,
-        "refine_message": None if rr is None else rr.message,
-    }
-
-
-def plot_pso_experiment(result: dict, directory: str | os.PathLike) -> list[str]:
-    """Draw Fig. 5 (`fig05_pso_fitness.png`) and Fig. 6 (`fig06_pso_parameters.png`).
-
-    Args:
-      result: the dict of `pso_experiment`.
-      directory: output directory (created if needed).
-
-    Returns:
-      The paths written.
-    """
-    from . import tuning_plots
-
-    os.makedirs(directory, exist_ok=True)
-    hist = result["history"]
-    p5 = os.path.join(directory, "fig05_pso_fitness.png")
-    p6 = os.path.join(directory, "fig06_pso_parameters.png")
-    tuning_plots.plot_fitness(hist["best_fitness"], hist["mean_fitness"], p5)
-    tuning_plots.plot_parameters(
-        result["names"], hist["best_position"], p6, reference=result.get("paper_optimum")
-    )
-    return [p5, p6]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from .. import observer
+from . import observer
 from .base import Controller, ControlOutput, Nominal, Observation, saturate
 
 

@@ -156,7 +156,10 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def _validate(args) -> None:
-    from . import controllers, plants, rollout, scenarios, tuning
+    from .. import controllers
+    from ..dynamics import plants
+    from ..optim import tuning
+    from ..sim import rollout, scenarios
 
     if args.controller not in controllers.NAMES:
         raise _UsageError(
@@ -241,9 +244,10 @@ def run(args) -> int:
     try:
         _validate(args)
         out = os.path.abspath(args.out or os.path.join("results", f"tune_{args.controller}"))
-        from . import provenance
 
-        provenance.check_writable_dir(out)
+        from ..io import files
+
+        files.check_writable_dir(out)
     except _UsageError as err:
         return _error(str(err))
     except OSError as err:
@@ -265,17 +269,13 @@ def _run(args, out: str) -> int:
     import jax
     import optax
 
-    from . import (
-        controllers,
-        metrics,
-        plants,
-        provenance,
-        refine,
-        rollout,
-        scenarios,
-        tuning,
-        tuning_plots,
-    )
+    from .. import controllers
+    from ..dynamics import plants
+    from ..io import files, provenance
+    from ..optim import refine, tuning
+    from ..paper import pso as paper_pso
+    from ..plotting import tuning as tuning_plots
+    from ..sim import metrics, rollout, scenarios
 
     t_start = time.perf_counter()
     plant = plants.get(args.plant)
@@ -332,10 +332,10 @@ def _run(args, out: str) -> int:
     space = res.space
     names = list(space.names)
     pso_gains = tuning.to_gains(space, res.pso_result.best_position, res.objective.base_gains)
-    files = []
+    written = []
 
     def path(name):
-        files.append(name)
+        written.append(name)
         return os.path.join(out, name)
 
     # Metrics of each gain set on the first scenario (its true plant), Table 3 style.
@@ -369,7 +369,7 @@ def _run(args, out: str) -> int:
     best = controllers.gains_to_dict(res.gains)
     provenance.atomic_write_json(path("best_gains.json"), {k: float(v) for k, v in best.items()})
     hist = res.pso_result.history
-    provenance.atomic_write_text(path("history.csv"), _history_csv(names, hist))
+    files.atomic_write_text(path("history.csv"), _history_csv(names, hist))
     arrays = {
         "names": np.asarray(names),
         "best_fitness": np.asarray(hist.best_fitness),
@@ -382,10 +382,10 @@ def _run(args, out: str) -> int:
         arrays.update(
             {f"refine_{f}": np.asarray(getattr(rr.history, f)) for f in rr.history._fields}
         )
-        provenance.atomic_write_text(path("refine_history.csv"), _refine_csv(rr.history))
-    provenance.atomic_savez(path("history.npz"), **arrays)
+        files.atomic_write_text(path("refine_history.csv"), _refine_csv(rr.history))
+    files.atomic_savez(path("history.npz"), **arrays)
     tuning_plots.plot_fitness(hist.best_fitness, hist.mean_fitness, path("fig05_pso_fitness.png"))
-    reference = tuning.PAPER_OPTIMUM if ctrl.name == "ndo_nftsm" else None
+    reference = paper_pso.PAPER_OPTIMUM if ctrl.name == "ndo_nftsm" else None
     tuning_plots.plot_parameters(
         names, hist.best_position, path("fig06_pso_parameters.png"), reference=reference
     )
@@ -408,7 +408,7 @@ def _run(args, out: str) -> int:
         "refine_run": None if rr is None else rr.run_time_s,
     }
     summary = _summary(args, res, table, labels, wall, scenario_desc)
-    provenance.atomic_write_text(path("summary.md"), summary)
+    files.atomic_write_text(path("summary.md"), summary)
     record = provenance.collect(
         {
             "cli": {k: v for k, v in vars(args).items() if k != "func"},
@@ -429,7 +429,7 @@ def _run(args, out: str) -> int:
             "per_scenario_cost": res.per_scenario_cost,
             "metrics_first_scenario": table,
             "refine_message": None if rr is None else rr.message,
-            "files": sorted([*files, "tune_provenance.json"]),
+            "files": sorted([*written, "tune_provenance.json"]),
         },
     )
     provenance.atomic_write_json(path("tune_provenance.json"), record)

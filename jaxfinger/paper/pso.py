@@ -1,0 +1,155 @@
+"""The paper's PSO tuning of NDO-NFTSM (Sec. 4, Figs. 5-6) on our plant, as data and figures."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import jax
+import numpy as np
+
+from .. import controllers as controllers_lib
+from ..dynamics import plants as plants_lib
+from ..dynamics.plants import Plant
+from ..optim.tuning import as_float_gains, to_gains, tune
+from ..sim import rollout, scenarios
+
+# Paper Sec. 4 (Figs. 5-6): the PSO optimum of NDO-NFTSM and its fitness (eq. 38) on the
+# paper's plant. beta, k1 and K coincide with Table 1.
+PAPER_OPTIMUM = {"beta": 0.010, "k1": 15.0, "K": 40.205, "fitness": 3.988}
+
+
+@dataclasses.dataclass(frozen=True)
+class _ExperimentSettings:
+    n_particles: int
+    n_iterations: int
+    t_final: float
+    refine_steps: int
+
+
+def _experiment_settings(quick: bool) -> _ExperimentSettings:
+    if quick:
+        return _ExperimentSettings(n_particles=6, n_iterations=4, t_final=1.0, refine_steps=3)
+    return _ExperimentSettings(n_particles=20, n_iterations=30, t_final=6.0, refine_steps=60)
+
+
+def pso_experiment(
+    plant: Plant | None = None,
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    refine_steps: int | None = None,
+    progress: bool = False,
+) -> dict:
+    """The paper's PSO tuning of NDO-NFTSM (Sec. 4, Figs. 5-6) on our plant, as data.
+
+    Settings: 20 particles, 30 iterations, inertia 0.9 -> 0.4, c1 = 0.8, c2 = 0.5 (the paper's),
+    tuning `beta, k1, K` on the Table 3 scenario (`gaussian_noise(seed)`, 6 s, 1 ms, RK4) with
+    the eq. (38) cost (`w1 = 0.999`, `w2 = 0.001`, ASSUMPTION). Then gradient refinement
+    (Adam 1e-2 in the logit reparametrisation, `refine_steps`, annealing the reaching boundary
+    layer `phi` from 0.01 rad to its true value 0). `quick`: 6 particles, 4 iterations, 1 s,
+    3 refinement steps (a smoke test of the pipeline, not a result).
+
+    Args:
+      plant: default `jf.plants.finger()`.
+      quick: shrink the settings.
+      seed: noise seed of the scenario and PSO key `PRNGKey(seed)`.
+      refine_steps: override the refinement budget.
+      progress: progress lines on stderr.
+
+    Returns:
+      JSON-ready dict: `settings`, `names`, `history` (`best_fitness`, `mean_fitness` per
+      iteration, `best_position` per iteration), `best_gains`, `refined_gains`,
+      `paper_optimum`, `cost_table1`, `cost_tuned`, `cost_refined`, `metrics` (MSE/MAE of the
+      Table 1, tuned and refined gains), `compile_time_s`, `run_time_s` (PSO), `refine_*`
+      times. Draw Figs. 5-6 with `plot_pso_experiment`.
+    """
+    from ..optim import refine as refine_lib
+    from ..sim import metrics
+
+    plant = plants_lib.finger() if plant is None else plant
+    cfg = _experiment_settings(quick)
+    steps = cfg.refine_steps if refine_steps is None else int(refine_steps)
+    ctrl = controllers_lib.get("ndo_nftsm")
+    scen = scenarios.gaussian_noise(seed=seed)
+    smoothing = refine_lib.Smoothing(gain="phi", start=0.01, fraction=0.7)
+    res = tune(
+        plant,
+        ctrl,
+        scen,
+        key=jax.random.PRNGKey(seed),
+        n_particles=cfg.n_particles,
+        n_iterations=cfg.n_iterations,
+        refine_steps=steps,
+        smoothing=smoothing,
+        t_final=cfg.t_final,
+        progress=progress,
+    )
+    hist = res.pso_result.history
+    names = list(res.space.names)
+
+    def gains_dict(g):
+        return {n: float(np.asarray(getattr(g, n))) for n in names}
+
+    pso_gains = to_gains(res.space, res.pso_result.best_position, res.objective.base_gains)
+    table = {}
+    for label, g in (("table1", ctrl.default_gains), ("tuned", pso_gains), ("refined", res.gains)):
+        traj = rollout.simulate(plant, ctrl, as_float_gains(g), scen, t_final=cfg.t_final)
+        table[label] = {
+            "mse": float(metrics.mse(traj)),
+            "mae": float(metrics.mae(traj)),
+            "paper_cost": float(metrics.paper_cost(traj)),
+            "chattering_index": float(metrics.chattering_index(traj)),
+            "diverged": bool(traj.diverged),
+        }
+    rr = res.refine_result
+    return {
+        "settings": {
+            **res.settings,
+            "quick": quick,
+            "seed": seed,
+            "scenario": "gaussian_noise",
+            "smoothing": dict(smoothing._asdict()),
+        },
+        "names": names,
+        "history": {
+            "best_fitness": np.asarray(hist.best_fitness).tolist(),
+            "mean_fitness": np.asarray(hist.mean_fitness).tolist(),
+            "best_position": np.asarray(hist.best_position).tolist(),
+        },
+        "best_gains": gains_dict(pso_gains),
+        "refined_gains": gains_dict(res.gains),
+        "paper_optimum": dict(PAPER_OPTIMUM),
+        "cost_table1": res.cost_default_gains,
+        "cost_tuned": res.cost_pso,
+        "cost_refined": res.cost,
+        "metrics": table,
+        "compile_time_s": res.pso_result.compile_time_s,
+        "run_time_s": res.pso_result.run_time_s,
+        "refine_compile_time_s": None if rr is None else rr.compile_time_s,
+        "refine_run_time_s": None if rr is None else rr.run_time_s,
+        "refine_message": None if rr is None else rr.message,
+    }
+
+
+def plot_pso_experiment(result: dict, directory: str | os.PathLike) -> list[str]:
+    """Draw Fig. 5 (`fig05_pso_fitness.png`) and Fig. 6 (`fig06_pso_parameters.png`).
+
+    Args:
+      result: the dict of `pso_experiment`.
+      directory: output directory (created if needed).
+
+    Returns:
+      The paths written.
+    """
+    from ..plotting import tuning as tuning_plots
+
+    os.makedirs(directory, exist_ok=True)
+    hist = result["history"]
+    p5 = os.path.join(directory, "fig05_pso_fitness.png")
+    p6 = os.path.join(directory, "fig06_pso_parameters.png")
+    tuning_plots.plot_fitness(hist["best_fitness"], hist["mean_fitness"], p5)
+    tuning_plots.plot_parameters(
+        result["names"], hist["best_position"], p6, reference=result.get("paper_optimum")
+    )
+    return [p5, p6]
