@@ -44,6 +44,7 @@ import math
 import time
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -141,7 +142,7 @@ def problem(workload, window=(0.0, None), weights=(0.999, 0.001)) -> Problem:
 
     dist = {k: f(v) for k, v in scen.disturbance._asdict().items()}
     dist_b = jf.scenarios.Disturbance(**{k: jnp.full((1,), v) for k, v in dist.items()})
-    key = jf.rollout.jax.random.PRNGKey(0) if scen.key is None else scen.key
+    key = jax.random.PRNGKey(0) if scen.key is None else scen.key
     samples = np.asarray(jf.scenarios.noise_samples(dist_b, key, n_steps, 1, dtype))[:, 0]
     hold_steps = max(int(np.round(dist["noise_hold"] / dtype.type(dt))), 1)
     noise = samples[np.arange(n_steps) // hold_steps]
@@ -191,8 +192,8 @@ def problem(workload, window=(0.0, None), weights=(0.999, 0.001)) -> Problem:
         C_W1: weights[0],
         C_W2: weights[1],
         C_TINY: np.finfo(dtype).tiny,
-        C_QLIM: jf.rollout._Q_LIMIT,
-        C_QDLIM: jf.rollout._QD_LIMIT,
+        C_QLIM: jf.sim.scan.Q_LIMIT,
+        C_QDLIM: jf.sim.scan.QD_LIMIT,
         C_ZERO: 0.0,
         C_ONE: 1.0,
         C_TWO: 2.0,

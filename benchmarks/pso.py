@@ -101,14 +101,14 @@ def make_fitness(wl):
         # Scenario data in the workload dtype: under jax_enable_x64 the batch would otherwise
         # hold float64 arrays that promote the float32 rollout (see docs/performance.md).
         scen = W.cast_tree(wl.scenario, wl.dtype)
-        f = tuning.make_objective(
+        problem = tuning.make_objective(
             wl.plant, wl.controller, scen, space, t_final=wl.t_final, objective=W.OBJECTIVE
         )
         lower, upper, log = (np.asarray(v) for v in (space.lower, space.upper, space.log))
 
         def fitness(x):
             # The positions are float64 under jax_enable_x64; the workload is float32.
-            return f(jnp.asarray(x, wl.dtype))
+            return problem.fitness(jnp.asarray(x, wl.dtype), problem.data)
 
         return fitness, lower, upper, log.astype(bool), "jaxfinger.tuning.make_objective"
 

@@ -70,7 +70,7 @@ class Workload(NamedTuple):
     controller: jf.Controller
     scenario: jf.Scenario
     cost: Callable  # gains -> () paper cost, jit/vmap/grad-able
-    config: Any  # jf.rollout.SimConfig (n_steps, dt, substeps, integrator, rigid)
+    config: Any  # a resolved jf.SimConfig
     t_final: float  # s
     dtype: str  # "float32" or "float64"
 
@@ -115,7 +115,8 @@ def make(
       checkpoint: `jax.checkpoint` on the scan body (the `make_cost` default).
       controller: controller name (reference: `ndo_nftsm`).
       scenario: scenario preset name (reference: `gaussian_noise`).
-      **cost_options: passed to `jf.make_cost` (e.g. `substeps`, `integrator`).
+      **cost_options: passed to `jf.make_cost` (e.g. `substeps`, `integrator`; `window` goes
+        into the `jf.Objective`).
     """
     if dtype == "float64" and not jax.config.jax_enable_x64:
         raise ValueError("float64 workload needs enable_dtype('float64') before arrays exist")
@@ -130,7 +131,9 @@ def make(
         objective=OBJECTIVE,
         checkpoint=checkpoint,
     )
+    window = cost_options.pop("window", (0.0, None))
     options.update(cost_options)
+    options["objective"] = jf.Objective(options["objective"], window=window)
     cost = jf.make_cost(plant, ctrl, scen, **options)
     return Workload(plant, ctrl, scen, cost, cost.config, float(t_final), dtype)
 

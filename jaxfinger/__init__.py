@@ -24,12 +24,16 @@ The layers, bottom up (each imports only the ones below it):
 
 from importlib import import_module as _import_module
 
-from . import controllers
+from . import controllers, dynamics, sim
 from .controllers import Controller
-from .dynamics import integrators, plants
+from .dynamics import integrators, plants, stability
 from .dynamics.plants import Plant, PlantState
 from .sim import metrics, rollout, scenarios
-from .sim.rollout import Trajectory, make_cost, rollout_cost_terms, simulate
+from .sim.batch import ScenarioBatch
+from .sim.config import SimConfig
+from .sim.cost import make_cost
+from .sim.objective import Objective
+from .sim.rollout import Trajectory, simulate
 from .sim.scenarios import Scenario
 
 __version__ = "0.1.0"
@@ -47,7 +51,6 @@ _LAZY = {
     "provenance": ("jaxfinger.io.provenance", None),
     "plotting": ("jaxfinger.plotting", None),
     "paper": ("jaxfinger.paper", None),
-    "experiments": ("jaxfinger.paper.experiments", None),
 }
 
 
@@ -69,18 +72,24 @@ def __dir__():
 
 __all__ = [
     "Controller",
+    "Objective",
     "Plant",
     "PlantState",
     "Scenario",
+    "ScenarioBatch",
+    "SimConfig",
     "Trajectory",
+    "__version__",
     "controllers",
+    "dynamics",
     "integrators",
     "make_cost",
     "metrics",
     "plants",
     "rollout",
-    "rollout_cost_terms",
     "scenarios",
+    "sim",
     "simulate",
+    "stability",
     *_LAZY,
 ]

@@ -6,17 +6,16 @@ shrinks reverse-mode memory, the reported PSO bests are the costs of the reporte
 Timings are never asserted (benchmarks are not timed tests).
 """
 
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
 import jax
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import importlib.util  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+pytestmark = pytest.mark.slow
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 

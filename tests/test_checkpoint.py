@@ -1,16 +1,13 @@
 """Specifications of jaxfinger.checkpoint and of resuming jaxfinger.pso.minimize (float64)."""
 
+import os
+
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import os  # noqa: E402
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from jaxfinger import checkpoint, pso  # noqa: E402
+from jaxfinger import checkpoint, pso
 
 LOWER, UPPER = -5.0 * jnp.ones(3), 5.0 * jnp.ones(3)
 N_ITER = 30
@@ -144,6 +141,7 @@ def test_metadata_that_is_not_json_raises_before_any_file_is_written(tmp_path):
 
 
 @pytest.mark.parametrize("make_key", [jax.random.key, jax.random.PRNGKey], ids=["typed", "raw"])
+@pytest.mark.slow
 def test_resume_after_keyboard_interrupt_equals_the_uninterrupted_run_bitwise(tmp_path, make_key):
     key = make_key(11)
     path = tmp_path / "pso.npz"
@@ -175,6 +173,7 @@ def test_resume_after_keyboard_interrupt_equals_the_uninterrupted_run_bitwise(tm
     assert resumed.history.positions.shape == (N_ITER, 20, 3)
 
 
+@pytest.mark.slow
 def test_resume_from_the_last_periodic_checkpoint_after_a_crash_is_exact(tmp_path):
     path = tmp_path / "pso.npz"
     key = jax.random.key(5)
@@ -197,6 +196,7 @@ def test_resume_from_the_last_periodic_checkpoint_after_a_crash_is_exact(tmp_pat
     assert_results_equal(resumed, full)
 
 
+@pytest.mark.slow
 def test_running_part_of_the_budget_then_resuming_to_the_full_budget_is_exact(tmp_path):
     # The inertia schedule spans n_iterations, stored in the state, so `stop_after` runs the
     # first iterations of the full schedule, not a shorter schedule.

@@ -1,23 +1,24 @@
 """The `jaxfinger` command line: reproduce --quick (run once), simulate, and every error path."""
 
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+
 import jax
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import contextlib  # noqa: E402
-import csv  # noqa: E402
-import io  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import os  # noqa: E402
-import re  # noqa: E402
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxfinger as jf  # noqa: E402
-from jaxfinger import cli, experiments  # noqa: E402
-from jaxfinger.io.provenance import as_array  # noqa: E402
+import jaxfinger as jf
+from jaxfinger import cli, paper
+from jaxfinger.io.provenance import as_array
+from jaxfinger.paper import pso as paper_pso
+from jaxfinger.paper import rules
 
 VERDICTS = {"holds", "does not hold", "not comparable", "not run"}
 
@@ -46,11 +47,12 @@ def reproduction(tmp_path_factory):
     return {"out": out, "rc": rc, "stdout": stdout.getvalue(), "stderr": stderr.getvalue()}
 
 
+@pytest.mark.slow
 def test_reproduce_exits_zero_and_writes_every_file(reproduction):
     assert reproduction["rc"] == 0, reproduction["stderr"]
     out = reproduction["out"]
     expected = [
-        *experiments.FIGURES,
+        *paper.FIGURES,
         "tables.md",
         "claims.md",
         "provenance.json",
@@ -67,10 +69,11 @@ def test_reproduce_exits_zero_and_writes_every_file(reproduction):
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.slow
 def test_figures_are_200_dpi_pngs(reproduction):
     from PIL import Image
 
-    for name in experiments.FIGURES:
+    for name in paper.FIGURES:
         path = reproduction["out"] / name
         with open(path, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
@@ -79,14 +82,16 @@ def test_figures_are_200_dpi_pngs(reproduction):
             assert im.size[0] >= 1000 and im.size[1] >= 800  # publication size at 200 dpi
 
 
+@pytest.mark.slow
 def test_progress_line_per_experiment(reproduction):
     err = reproduction["stderr"]
-    for name in experiments.FIGURES:
+    for name in paper.FIGURES:
         assert re.search(rf"{name[:-4]}: \d+\.\d s", err), name
     assert re.search(r"simulate NDO-NFTSM: \d+ rollouts in one compiled call, \d+\.\d s", err)
     assert "tables and claims" in err and "done in" in err
 
 
+@pytest.mark.slow
 def test_table2_has_three_inertias_with_finite_values(reproduction):
     rows = _csv(reproduction["out"] / "table2_inertia.csv")
     assert [float(r["inertia_scale"]) for r in rows] == [0.8, 1.0, 1.2]
@@ -101,6 +106,7 @@ def test_table2_has_three_inertias_with_finite_values(reproduction):
     assert paper == [0.0523, 0.0479, 0.0446]
 
 
+@pytest.mark.slow
 def test_table3_has_four_controllers_with_finite_values(reproduction):
     rows = _csv(reproduction["out"] / "table3_controllers.csv")
     assert [r["controller"] for r in rows] == ["NDO-NFTSM", "NDO-ERLSMC", "NA-SMC", "NDO-PID"]
@@ -115,6 +121,7 @@ def test_table3_has_four_controllers_with_finite_values(reproduction):
     assert any("tanh" in r["controller"] for r in variants)
 
 
+@pytest.mark.slow
 def test_tables_md_lists_every_table_and_the_pso_placeholder(reproduction):
     text = (reproduction["out"] / "tables.md").read_text()
     for title in ("Table 2", "Table 3", "Variants", "Figs. 8-10", "Fig. 7 / Fig. 11"):
@@ -127,15 +134,17 @@ def test_tables_md_lists_every_table_and_the_pso_placeholder(reproduction):
     assert "PSO-tuned (ours) |" not in text
 
 
+@pytest.mark.slow
 def test_tuned_columns_absent_without_pso(reproduction):
     out = reproduction["out"]
     for name in ("table2_inertia.csv", "table3_controllers.csv"):
         header = _csv(out / name)[0].keys()
-        assert not [c for c in header if c.startswith(experiments.PSO_PREFIX)], name
+        assert not [c for c in header if c.startswith(paper.PSO_PREFIX)], name
     tuned = _strict_json((out / "provenance.json").read_text())["parameters"]["pso"]["tuned_rows"]
     assert tuned["status"].startswith("not run (") and tuned["gains"] is None
 
 
+@pytest.mark.slow
 def test_provenance_holds_the_parameters_actually_used(reproduction):
     record = _strict_json((reproduction["out"] / "provenance.json").read_text())
     par = record["parameters"]
@@ -158,6 +167,7 @@ def test_provenance_holds_the_parameters_actually_used(reproduction):
     assert set(record["verdicts"].values()) <= VERDICTS
 
 
+@pytest.mark.slow
 def test_claims_md_rows_and_verdicts_follow_the_tables(reproduction):
     out = reproduction["out"]
     text = (out / "claims.md").read_text()
@@ -187,7 +197,7 @@ def test_claims_md_rows_and_verdicts_follow_the_tables(reproduction):
         max(float(r[k]) for r in t2) / min(float(r[k]) for r in t2)
         for k in ("mse_mean", "mae_mean")
     )
-    assert verdicts["3"] == ("holds" if ratio <= experiments.CLAIM3_MAX_RATIO else "does not hold")
+    assert verdicts["3"] == ("holds" if ratio <= rules.CLAIM3_MAX_RATIO else "does not hold")
     # Claim 6a from the transient table.
     tt = _csv(out / "table_transient.csv")
     chat = [float(r["chattering_index_Nm"]) for r in tt]
@@ -197,10 +207,11 @@ def test_claims_md_rows_and_verdicts_follow_the_tables(reproduction):
         assert re.search(rf"claim {re.escape(n)}\s+{v}", reproduction["stdout"]), n
 
 
+@pytest.mark.slow
 def test_reproduce_with_pso_adds_the_tuned_rows(tmp_path, monkeypatch):
     """`--pso` with a stand-in PSO hook (the real one is slow): the tuned rows are written."""
     hist = np.r_[np.linspace(10, 4, 12), np.full(18, 4.0)]
-    fake = experiments.PSOOutcome(
+    fake = paper.PSOOutcome(
         {"beta": 0.02, "k1": 30.0, "K": 80.0},
         4.0,
         hist,
@@ -211,7 +222,7 @@ def test_reproduce_with_pso_adds_the_tuned_rows(tmp_path, monkeypatch):
         {},
         table1_fitness=6.0,
     )
-    monkeypatch.setattr(experiments, "pso_experiment", lambda plant, s: fake)
+    monkeypatch.setattr(paper_pso, "pso_for_reproduction", lambda plant, s: fake)
     out = tmp_path / "pso"
     argv = ["reproduce", "--quick", "--pso", "--t-final", "0.6", "--seeds", "2", "--out", str(out)]
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
@@ -222,7 +233,7 @@ def test_reproduce_with_pso_adds_the_tuned_rows(tmp_path, monkeypatch):
     assert [r["controller"] for r in t3] == ["NDO-NFTSM", "NDO-ERLSMC", "NA-SMC", "NDO-PID"]
     for r in [*t2, t3[0]]:
         for c in ("mse_mean", "mse_std", "mae_mean", "mae_std"):
-            assert math.isfinite(float(r[experiments.PSO_PREFIX + c])), c
+            assert math.isfinite(float(r[paper.PSO_PREFIX + c])), c
         assert int(r["pso_tuned_n_diverged"]) == 0
     assert all(r["pso_tuned_mse_mean"] == "" for r in t3[1:])
     text = (out / "tables.md").read_text()
@@ -250,6 +261,7 @@ def test_simulate_list_prints_every_name(capsys):
     assert "k2 = 400" in out
 
 
+@pytest.mark.slow
 def test_simulate_round_trip(tmp_path, capsys):
     out, png = tmp_path / "run.npz", tmp_path / "run.png"
     argv = [
@@ -305,6 +317,7 @@ def test_simulate_round_trip(tmp_path, capsys):
         np.testing.assert_array_equal(np.asarray(getattr(traj, name)), data[name], err_msg=name)
 
 
+@pytest.mark.slow
 def test_simulate_reads_gains_files(tmp_path, capsys):
     flat = tmp_path / "best_gains.json"
     flat.write_text(json.dumps({"k1": 20.0, "beta": 0.02}))
@@ -439,11 +452,71 @@ def test_read_only_folder_is_a_clean_error(tmp_path, capsys):
         ro.chmod(0o700)
 
 
-def test_parser_has_subcommands_and_help(capsys):
-    parser = cli.build_parser()
+def _help(capsys, *argv):
     with pytest.raises(SystemExit) as info:
-        parser.parse_args(["reproduce", "--help"])
+        cli.build_parser().parse_args([*argv, "--help"])
     assert info.value.code == 0
-    text = capsys.readouterr().out
+    return capsys.readouterr().out
+
+
+def test_parser_has_subcommands_and_help(capsys):
+    text = _help(capsys, "reproduce")
     for flag in ("--out", "--quick", "--plant", "--seed", "--seeds", "--x64"):
         assert flag in text
+    top = _help(capsys)
+    for command in ("simulate", "reproduce", "tune"):
+        assert command in top
+        assert "--x64" in _help(capsys, command), command
+
+
+# --- `python -m jaxfinger`: a real process, its exit status and its stderr ---------------------
+
+
+def _run_module(*argv, cwd=None):
+    """`python -m jaxfinger ARGV` in a fresh process, float32 unless `--x64` says otherwise."""
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    return subprocess.run(
+        [sys.executable, "-m", "jaxfinger", *argv],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+        env=env,
+    )
+
+
+@pytest.mark.slow
+def test_python_m_jaxfinger_version():
+    proc = _run_module("--version")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == f"jaxfinger {jf.__version__}"
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["simulate", "--t-final", "soon"], "invalid float value: 'soon'"),
+        (["reproduce", "--seeds", "many"], "invalid int value: 'many'"),
+        (["tune", "--iterations", "3"], "--controller"),  # a required option is missing
+        (["tune", "--controller", "ndo_pid", "--particles", "0"], "--particles must be >= 1"),
+    ],
+)
+@pytest.mark.slow
+def test_usage_error_of_each_subcommand_is_one_line_exit_2(tmp_path, argv, needle):
+    proc = _run_module(*argv, cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("jaxfinger: error: ") and needle in lines[0]
+    assert proc.stdout == "" and not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_x64_applies_to_a_fresh_process(tmp_path):
+    """`--x64` must take effect before the first array exists (this process is float64 already)."""
+    out = tmp_path / "x64.npz"
+    proc = _run_module("simulate", "--x64", "--t-final", "0.01", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    with np.load(out) as z:
+        assert z["q"].dtype == np.float64
+        assert _strict_json(str(z["provenance"]))["parameters"]["dtype"] == "float64"

@@ -8,18 +8,25 @@ and RBF network included.
 
 import math
 import re
+from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxfinger as jf  # noqa: E402
-from jaxfinger import observer  # noqa: E402
-from jaxfinger.controllers import Nominal, Observation, na_smc, ndo_nftsm, ndo_pid  # noqa: E402
+import jaxfinger as jf
+from jaxfinger import observer
+from jaxfinger.controllers import (
+    Bound,
+    Controller,
+    ControlOutput,
+    Nominal,
+    Observation,
+    na_smc,
+    ndo_nftsm,
+    ndo_pid,
+)
 
 N_CASES = 64  # random draws, each a 3-joint state
 N_JOINTS = 3
@@ -186,6 +193,7 @@ def assert_saturation_mix(tau_unsat, limit):
 
 
 @pytest.mark.parametrize("surface", ["sig", "tanh"])
+@pytest.mark.slow
 def test_ndo_nftsm_step_matches_hand_computation(key, surface):
     ctrl = jf.controllers.get("ndo_nftsm", surface=surface)
     kc, kg = jax.random.split(key)
@@ -205,6 +213,7 @@ def test_ndo_nftsm_step_matches_hand_computation(key, surface):
     np.testing.assert_allclose(np.asarray(new.tau_prev), tau, rtol=1e-11)  # what was applied
 
 
+@pytest.mark.slow
 def test_tanh_surface_differs_from_sig_and_matches_its_formula(key):
     kc, kg = jax.random.split(key)
     c, g = random_case(kc), random_gains(kg, "ndo_nftsm")
@@ -326,6 +335,7 @@ def test_init_state_is_at_rest(name):
 # --- closed-loop identity of the NFTSM ------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_nftsm_closed_loop_sliding_dynamics(key):
     """`s' = beta gamma |e'|^(gamma-1) (-k1 s - k2 sig(s)^p + d_tilde / Jbar)` (notes sec. 1).
 
@@ -453,3 +463,73 @@ def test_unknown_controller_and_options_are_rejected():
         jf.controllers.get("na_smc", adaptation="add")
     with pytest.raises(ValueError, match=r"invalid options .* for controller 'ndo_pid'"):
         jf.controllers.get("ndo_pid", surface="tanh")
+
+
+# --- a user-defined controller ------------------------------------------------------------------
+
+
+class PDGains(NamedTuple):
+    kp: float = 2500.0  # 1/s^2, Jbar-normalised stiffness
+    kd: float = 100.0  # 1/s (critical damping: 2 sqrt(kp))
+
+
+def pd_init(gains, nominal, obs):
+    return ()  # stateless
+
+
+def pd_step(gains, nominal, state, obs):
+    e, ed = obs.q_ref - obs.q, obs.qd_ref - obs.qd
+    tau = nominal.jbar * (obs.qdd_ref + gains.kp * e + gains.kd * ed)
+    return ControlOutput(tau=tau, d_hat=jnp.zeros_like(tau), s=e), state
+
+
+PD = Controller(name="pd", init=pd_init, step=pd_step, default_gains=PDGains())
+
+
+@pytest.mark.slow
+def test_a_user_defined_controller_runs_through_simulate_make_cost_and_tune():
+    """The README's ~25-line controller: no bounds or search space needed until tuning."""
+    plant, scen = jf.plants.finger(), jf.scenarios.gaussian_noise(seed=0)
+    traj = jf.simulate(plant, PD, PD.default_gains, scen, t_final=0.5)
+    e = np.asarray(traj.e[:, 0])
+    # The law is exactly Jbar (q_r'' + kp e + kd e'), saturated at the actuator limit.
+    expected = plant.jbar * (traj.qdd_ref + 2500.0 * traj.e + 100.0 * (traj.qd_ref - traj.qd))
+    np.testing.assert_allclose(
+        np.asarray(traj.tau), np.clip(expected, -plant.torque_limit, plant.torque_limit), rtol=1e-12
+    )
+    assert not bool(traj.diverged) and np.max(np.abs(e[250:])) < 0.3  # it follows sin(t)
+    cost = jf.make_cost(plant, PD, scen, t_final=0.5)
+    grad = jax.grad(cost)(jax.tree.map(jnp.asarray, PD.default_gains))
+    assert np.all(np.isfinite(np.asarray(grad))) and float(grad.kp) != 0.0
+    with pytest.raises(ValueError, match="declares none"):
+        jf.tuning.search_space(PD)
+    with pytest.raises(ValueError, match="no declared search range"):
+        jf.tuning.search_space(PD, ["kp"])
+    space = jf.tuning.search_space(
+        PD, ["kp", "kd"], bounds={"kp": (10.0, 1e4), "kd": (1.0, 200.0)}, log={"kp": True}
+    )
+    res = jf.tune(
+        plant,
+        PD,
+        scen,
+        key=jax.random.PRNGKey(0),
+        space=space,
+        n_particles=4,
+        n_iterations=2,
+        t_final=0.5,
+    )
+    assert res.cost <= res.cost_pso and np.isfinite(res.cost)
+    assert res.cost == pytest.approx(float(cost(res.gains)), rel=1e-9)
+
+
+def test_controller_bounds_and_search_space_must_name_its_gains():
+    with pytest.raises(ValueError, match="unknown gain"):
+        Controller("pd", pd_init, pd_step, PDGains(), bounds={"ki": Bound(0.0)})
+    with pytest.raises(TypeError, match="NamedTuple"):
+        Controller("pd", pd_init, pd_step, {"kp": 1.0})
+    bounded = Controller("pd", pd_init, pd_step, PDGains(), bounds={"kp": Bound(0.0)})
+    with pytest.raises(ValueError, match="kp"):
+        bounded.gains(kp=-1.0)
+    assert float(bounded.gains(kd=-1.0).kd) == -1.0  # no bound declared: only NaN is refused
+    with pytest.raises(ValueError, match="NaN"):
+        bounded.gains(kd=float("nan"))

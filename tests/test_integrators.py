@@ -3,15 +3,12 @@
 import functools
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from jaxfinger import integrators, plants  # noqa: E402
-from jaxfinger.dynamics.plants import PlantState  # noqa: E402
+from jaxfinger import integrators, plants
+from jaxfinger.dynamics.plants import PlantState
 
 
 @functools.partial(jax.jit, static_argnames=("integrator",))

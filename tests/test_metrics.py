@@ -8,15 +8,12 @@ continuous integral by the rectangle rule's `dt (f(0) - f(t_N)) / 2 + O(dt^2)`.
 import math
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from jaxfinger import metrics  # noqa: E402
-from jaxfinger.sim.rollout import Trajectory  # noqa: E402
+from jaxfinger import metrics
+from jaxfinger.sim.rollout import Trajectory
 
 DT = 1e-3
 N = 3000  # 3 s
@@ -230,6 +227,7 @@ def test_summary_reports_plain_numbers(exp_traj):
     np.testing.assert_allclose(out["iae"], float(metrics.iae(exp_traj)))
 
 
+@pytest.mark.slow
 def test_metrics_are_differentiable_where_smooth():
     t = jnp.arange(N) * DT
 

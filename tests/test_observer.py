@@ -6,15 +6,12 @@ exactly, and the exact-exponential discretisation must give `d - d_hat = d_tilde
 """
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxfinger as jf  # noqa: E402
-from jaxfinger import observer  # noqa: E402
+import jaxfinger as jf
+from jaxfinger import observer
 
 DT = 1e-3
 GAINS_K = (50.0, 100.0)

@@ -9,15 +9,12 @@ import functools
 import math
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from jaxfinger import integrators, plants  # noqa: E402
-from jaxfinger.dynamics.plants import PlantState  # noqa: E402
+from jaxfinger import integrators, plants
+from jaxfinger.dynamics.plants import PlantState
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "integrator"))
@@ -101,6 +98,7 @@ def test_semi_implicit_euler_energy_error_is_bounded_not_drifting(finger_runs):
     assert second < 1.01 * first
 
 
+@pytest.mark.slow
 def test_coupled_finger3_with_gravity_conserves_energy():
     plant = conservative(plants.finger3(), gravity=True, return_spring=True)
     s0 = make_state(STATE3)
@@ -198,6 +196,7 @@ def test_one_joint_coriolis_vanishes_and_inertia_is_parallel_axis():
     np.testing.assert_allclose(plants.inertia_matrix(plant, q)[0, 0], expected[0], rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_finger_is_the_extended_finger3_about_the_mcp():
     one, three = plants.finger(), plants.finger3()
     j3 = plants.inertia_matrix(three, jnp.zeros(3))
@@ -248,6 +247,7 @@ def test_gravity_torque_one_link_is_analytic_and_the_potential_gradient(angle):
 # --- equilibria ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_rest_with_gravity_off_and_no_input_stays_put():
     """At the return-spring rest (away from q = 0), tendon slack, no gravity or input."""
     plant = plants.finger3()
@@ -266,6 +266,7 @@ def test_rest_with_gravity_off_and_no_input_stays_put():
     assert np.abs(np.asarray(moved.q[-1] - moved.q[0])).max() > 1e-3
 
 
+@pytest.mark.slow
 def test_tendon_holding_gravity_with_constant_motor_torque_stays_put():
     """`rest_state` puts the motor where the tendon carries `G(q) + k_r (q - q_rest)`."""
     plant = plants.finger3()  # full damping, gravity and return spring

@@ -1,14 +1,11 @@
 """Specifications of jaxfinger.pso (float64)."""
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from jaxfinger import pso  # noqa: E402
+from jaxfinger import pso
 
 SPHERE_CENTRE = jnp.array([1.0, -2.0, 0.5])
 
@@ -65,6 +62,7 @@ def assert_results_equal(a: pso.PSOResult, b: pso.PSOResult):
     ],
     ids=["sphere3", "rosenbrock2", "rastrigin2"],
 )
+@pytest.mark.slow
 def test_minimize_finds_global_minimum_of_test_functions_for_several_seeds(
     f, lo, hi, x_star, n_particles, n_iterations, f_tol, x_tol
 ):
@@ -86,6 +84,7 @@ def test_minimize_finds_global_minimum_of_test_functions_for_several_seeds(
         assert res.history.positions.shape == (n_iterations, n_particles, dim)
 
 
+@pytest.mark.slow
 def test_ask_tell_loop_equals_minimize():
     lo, hi = -5.0 * jnp.ones(3), 5.0 * jnp.ones(3)
     params = pso.PSOParams()
@@ -111,6 +110,7 @@ def test_same_key_gives_bitwise_identical_runs_and_different_keys_differ():
     assert a.best_fitness != c.best_fitness
 
 
+@pytest.mark.slow
 def test_raw_uint32_keys_work_like_typed_keys():
     lo, hi = -5.0 * jnp.ones(3), 5.0 * jnp.ones(3)
     typed = pso.minimize(sphere, lo, hi, key=jax.random.key(3), n_iterations=60)
@@ -129,6 +129,7 @@ def poisoned(x):
     return jnp.where(x[0] > 0.5, jnp.nan, jnp.where(x[0] > 0.0, -jnp.inf, f))
 
 
+@pytest.mark.slow
 def test_nan_and_inf_fitness_never_become_a_best():
     lo, hi = -jnp.ones(2), jnp.ones(2)
     for key in SEEDS[:3]:
@@ -148,6 +149,7 @@ def test_nan_and_inf_fitness_never_become_a_best():
         np.testing.assert_allclose(res.best_position, [0.0, 0.5], atol=3e-2)
 
 
+@pytest.mark.slow
 def test_tell_with_all_nan_fitness_keeps_bests_at_inf_then_accepts_finite():
     state = pso.init(jax.random.key(0), -jnp.ones(2), jnp.ones(2), 4)
     state = pso.tell(state, jnp.full(4, jnp.nan))
@@ -166,6 +168,7 @@ def corner_seeker(x):
 
 
 @pytest.mark.parametrize("bounds", pso.BOUNDS_MODES)
+@pytest.mark.slow
 def test_every_bounds_mode_keeps_every_evaluated_position_inside_the_box(bounds):
     lo, hi = jnp.array([-1.0, -1.0]), jnp.array([1.0, 1.0])
     # v_max_frac = 1 lets particles overshoot by up to a full range, the hardest case.
@@ -216,6 +219,7 @@ def log_bowl(x):
     return (jnp.log10(x[0]) + 3.0) ** 2
 
 
+@pytest.mark.slow
 def test_log_scale_search_finds_a_minimum_at_1e_minus_3_quickly():
     res = pso.minimize(
         log_bowl,
@@ -258,6 +262,7 @@ def flat(x):
     return jnp.sum(0.0 * x) + 1.0
 
 
+@pytest.mark.slow
 def test_stall_stopping_stops_early_and_reports_it():
     lo, hi = -jnp.ones(2), jnp.ones(2)
     res = pso.minimize(flat, lo, hi, key=SEEDS[0], n_iterations=50, ftol=1e-12, stall_window=5)
@@ -291,6 +296,7 @@ def test_stall_stopping_applies_exactly_the_documented_rule():
 # -- batches of swarms --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_vmapped_batch_of_swarms_equals_swarms_run_one_by_one():
     lo, hi = -5.0 * jnp.ones(3), 5.0 * jnp.ones(3)
     c1 = jnp.array([0.8, 1.2, 1.6])
@@ -327,6 +333,7 @@ def test_vmapped_batch_of_swarms_equals_swarms_run_one_by_one():
         )
 
 
+@pytest.mark.slow
 def test_run_is_a_pure_scan_that_can_be_split_in_pieces():
     lo, hi = -5.0 * jnp.ones(3), 5.0 * jnp.ones(3)
     params = pso.PSOParams()
@@ -349,6 +356,7 @@ def test_run_is_a_pure_scan_that_can_be_split_in_pieces():
 # -- compilation --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_second_iteration_and_second_call_do_not_retrace():
     traces = []
 

@@ -1,18 +1,15 @@
 """Specifications of jaxfinger.refine (float64): reparametrisation, gradients, guarantees."""
 
+import os
+
 import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import os  # noqa: E402
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import optax  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxfinger as jf  # noqa: E402
-from jaxfinger import refine, tuning  # noqa: E402
+import jaxfinger as jf
+from jaxfinger import refine, tuning
 
 T = 0.5  # s: short horizons keep the suite fast
 NFTSM = jf.controllers.get("ndo_nftsm")
@@ -73,6 +70,7 @@ def test_log_coordinates_are_geometric_in_the_reparametrisation():
 # --- gradients through the rollout ----------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_gradient_through_rollout_matches_central_differences(cost):
     """Finite and equal to central differences in the unconstrained space, also at phi = 0."""
     fy = jax.jit(lambda y, base: refine.reparametrize(cost, SPACE, base)(y))
@@ -87,6 +85,7 @@ def test_gradient_through_rollout_matches_central_differences(cost):
         assert np.all(np.abs(g) > 0)  # every tuned gain matters to the cost
 
 
+@pytest.mark.slow
 def test_checkpointed_scan_bounds_reverse_mode_memory():
     """`jax.checkpoint` on the scan body shrinks the backward pass's temporary memory."""
     plant, ctrl = jf.plants.liu(), jf.controllers.get("ndo_erlsmc")  # quick to compile
@@ -104,6 +103,7 @@ def test_checkpointed_scan_bounds_reverse_mode_memory():
 # --- the refinement guarantees ----------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_refine_lowers_true_cost_and_reports_true_costs(plant, scen, cost):
     """From Table 1 the true cost drops; reported costs equal independent recomputations."""
     gains0 = NFTSM.default_gains

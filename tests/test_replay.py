@@ -8,17 +8,13 @@ state. Everything the replay needs is read from the file's provenance: if the fi
 enough to replay the run, this test would fail.
 """
 
-import jax
+import json
 
-jax.config.update("jax_enable_x64", True)
+import numpy as np
+import pytest
 
-import json  # noqa: E402
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from jaxfinger import cli  # noqa: E402
-from jaxfinger.io.provenance import as_array  # noqa: E402
+from jaxfinger import cli
+from jaxfinger.io.provenance import as_array
 
 
 def _load(path):
@@ -130,6 +126,7 @@ def _nftsm_torque(arrays, prov):
     "plant, scenario, seed",
     [("finger", "gaussian_noise", 3), ("finger", "initial_error", 1), ("liu", "gaussian_noise", 0)],
 )
+@pytest.mark.slow
 def test_numpy_replay_matches_saved_trajectory(tmp_path, plant, scenario, seed):
     arrays, prov = _simulate(
         tmp_path, "--plant", plant, "--scenario", scenario, "--seed", str(seed)
@@ -154,6 +151,7 @@ def test_numpy_replay_matches_saved_trajectory(tmp_path, plant, scenario, seed):
 
 
 @pytest.mark.parametrize("plant", ["finger", "liu"])
+@pytest.mark.slow
 def test_numpy_nftsm_torque_and_observer_match(tmp_path, plant):
     arrays, prov = _simulate(
         tmp_path, "--plant", plant, "--controller", "ndo_nftsm", "--scenario", "initial_error"

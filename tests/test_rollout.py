@@ -10,18 +10,15 @@ import math
 import re
 from typing import NamedTuple
 
+import chex
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import chex  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxfinger as jf  # noqa: E402
-from jaxfinger import rollout  # noqa: E402
-from jaxfinger.controllers import Bound, Controller, ControlOutput  # noqa: E402
+import jaxfinger as jf
+from jaxfinger import rollout
+from jaxfinger.controllers import Bound, Controller, ControlOutput
 
 S = jf.scenarios
 PAPER = jf.controllers.PAPER_CONTROLLERS
@@ -63,6 +60,7 @@ def run_finger(ctrl, gains=None, scen=None, **kwargs):
 
 
 @pytest.mark.parametrize("name", PAPER)
+@pytest.mark.slow
 def test_simulate_with_and_without_jit_agree(name):
     ctrl = jf.controllers.get(name)
     scen = S.scenario(S.sine(), S.gaussian(hold=0.01), initial_error=0.05, seed=3)
@@ -88,11 +86,12 @@ def nftsm_cost():
     return ctrl, scen, cost, swarm
 
 
+@pytest.mark.slow
 def test_vmapped_cost_equals_python_loop_without_retracing(nftsm_cost):
     ctrl, scen, cost, swarm = nftsm_cost
     batched = jax.jit(jax.vmap(cost))(swarm)
     # Four calls with new gain values: AssertionError if the jitted cost is traced twice.
-    single = jax.jit(chex.assert_max_traces(cost, n=1))
+    single = jax.jit(chex.assert_max_traces(lambda g: cost(g), n=1))  # chex needs a function
     members = [jax.tree_util.tree_map(lambda x, i=i: x[i], swarm) for i in range(4)]
     loop = np.asarray([single(g) for g in members])
     assert np.ptp(loop) > 1e-3 * np.max(loop)  # different gains, different costs
@@ -107,14 +106,15 @@ def test_simulate_compiles_once_for_new_gain_values():
     ctrl = jf.controllers.get("ndo_pid")
     scen = S.nominal()
     first = run_finger(ctrl, ctrl.default_gains, scen)
-    size = rollout._simulate_jit._cache_size()
+    size = rollout._run_jit._cache_size()
     second = run_finger(ctrl, ctrl.gains(kp=80.0), scen)
     third = run_finger(ctrl, as_arrays(ctrl.default_gains)._replace(kd=3.0), scen)
-    assert rollout._simulate_jit._cache_size() == size
+    assert rollout._run_jit._cache_size() == size
     assert not np.allclose(first.tau, second.tau)
     assert not np.allclose(first.tau, third.tau)
 
 
+@pytest.mark.slow
 def test_vmap_over_plants_equals_loop():
     ctrl = jf.controllers.get("ndo_nftsm")
     base = jf.plants.finger()
@@ -133,6 +133,7 @@ def test_vmap_over_plants_equals_loop():
     assert spread.max() > 1e-4  # the tendon stiffness really matters
 
 
+@pytest.mark.slow
 def test_vmap_over_noise_keys_equals_loop():
     ctrl = jf.controllers.get("ndo_erlsmc")
     keys = jax.random.split(jax.random.PRNGKey(11), 4)
@@ -159,6 +160,7 @@ def gradient_case(request):
     return ctrl, jax.jit(cost), jax.jit(jax.grad(cost))
 
 
+@pytest.mark.slow
 def test_gradient_is_finite_at_zero_error_and_zero_surface(gradient_case):
     """At t = 0, `e = e' = s = 0`: `|s|^p`, `sig(e')^(2-gamma)` must not give NaN gradients."""
     ctrl, _, grad = gradient_case
@@ -171,6 +173,7 @@ def test_gradient_is_finite_at_zero_error_and_zero_surface(gradient_case):
         assert any(float(jnp.abs(x)) > 0 for x in jax.tree_util.tree_leaves(g))
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_finite_differences(gradient_case):
     ctrl, cost, grad = gradient_case
     gains = as_arrays(ctrl.gains(**SMOOTH[ctrl.name]))
@@ -209,6 +212,7 @@ CONSTANT_TORQUE = Controller(
 )
 
 
+@pytest.mark.slow
 def test_rigid_joint_under_constant_torque_is_a_parabola():
     """`(J + M) q'' = tau` (motor inertia folded in, no friction, gravity or spring)."""
     plant = jf.plants.finger()
@@ -235,22 +239,23 @@ def test_rigid_joint_under_constant_torque_is_a_parabola():
 
 @functools.cache
 def default_substeps(name, integrator="rk4"):
-    """`resolve_config`'s default substep count for a preset (cached: eager linearisation)."""
+    """`SimConfig.resolve`'s default substep count for a preset (cached: eager linearisation)."""
     plant = jf.plants.get(name)
-    cfg = rollout.resolve_config(
-        plant, t_final=1.0, dt=1e-3, substeps=None, integrator=integrator, model="auto"
-    )
-    assert cfg == rollout.SimConfig(1000, 1e-3, cfg.substeps, integrator, jf.plants.is_rigid(plant))
+    cfg = jf.SimConfig(t_final=1.0, dt=1e-3, integrator=integrator).resolve(plant)
+    model = "rigid" if jf.plants.is_rigid(plant) else "flexible"
+    assert cfg == jf.SimConfig(1.0, 1e-3, cfg.substeps, integrator, model)
+    assert cfg.n_steps == 1000 and cfg.resolved
     return cfg.substeps
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "euler"])
 @pytest.mark.parametrize("name", ["finger", "finger3", "liu"])
+@pytest.mark.slow
 def test_recommended_substeps_are_stable(name, integrator):
     plant = jf.plants.get(name)
     n = default_substeps(name, integrator)
     rigid = jf.plants.is_rigid(plant)
-    assert rollout.step_spectral_radius(plant, 1e-3 / n, integrator, rigid) <= 1.0 + 1e-9
+    assert jf.stability.step_spectral_radius(plant, 1e-3 / n, integrator, rigid) <= 1.0 + 1e-9
     if name == "finger3" and integrator == "rk4":
         assert n == 8  # the distal tendon-damping mode, 1.5e4 1/s (docstring)
 
@@ -265,27 +270,29 @@ def test_unstable_substeps_are_rejected_with_a_working_value(integrator):
     plant = stiff_tendon_plant()  # tendon mode about 1e4 rad/s
     kwargs = dict(t_final=0.1, dt=1e-3, integrator=integrator, model="flexible")
     with pytest.raises(ValueError, match=r"substeps=1 .*unstable.*use substeps >= (\d+)") as err:
-        rollout.resolve_config(plant, substeps=1, **kwargs)
+        jf.SimConfig(substeps=1, **kwargs).resolve(plant)
     needed = int(re.search(r"use substeps >= (\d+)", str(err.value)).group(1))
     assert needed > 1
-    assert rollout.resolve_config(plant, substeps=needed, **kwargs).substeps == needed
+    assert jf.SimConfig(substeps=needed, **kwargs).resolve(plant).substeps == needed
     with pytest.raises(ValueError, match="unstable"):  # the suggestion is the smallest one
-        rollout.resolve_config(plant, substeps=needed - 1, **kwargs)
-    recommended = rollout.resolve_config(plant, substeps=None, **kwargs).substeps
+        jf.SimConfig(substeps=needed - 1, **kwargs).resolve(plant)
+    recommended = jf.SimConfig(substeps=None, **kwargs).resolve(plant).substeps
     assert recommended >= needed
 
 
+@pytest.mark.slow
 def test_stiff_plant_with_recommended_substeps_tracks():
     ctrl = jf.controllers.get("ndo_erlsmc")
     traj = jf.simulate(stiff_tendon_plant(), ctrl, None, S.nominal(), t_final=0.1)
     assert not bool(traj.diverged)
     assert_trajectory_finite(traj)
-    assert traj.tau_d.shape[1] == rollout.recommended_substeps(stiff_tendon_plant(), 1e-3)
+    assert traj.tau_d.shape[1] == jf.stability.recommended_substeps(stiff_tendon_plant(), 1e-3)
 
 
 # --- divergence ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_paper_step_on_the_finger_diverges_and_is_flagged():
     """-5 N m is 5.5x the finger's 0.9 N m torque limit: nothing can hold it."""
     plant, ctrl = jf.plants.finger(), jf.controllers.get("ndo_nftsm")
@@ -341,6 +348,7 @@ MAX_ERROR_NFTSM = 0.3
 
 @pytest.mark.parametrize("name", PAPER)
 @pytest.mark.parametrize("plant_name", ["finger", "finger3", "liu"])
+@pytest.mark.slow
 def test_closed_loop_sanity(plant_name, name):
     plant = jf.plants.get(plant_name)
     ctrl = jf.controllers.get(name)
@@ -365,6 +373,7 @@ def test_closed_loop_sanity(plant_name, name):
     assert np.all(np.abs(np.asarray(trajs.tau)) <= limit + 1e-12)
 
 
+@pytest.mark.slow
 def test_nftsm_tracks_the_nominal_sine_on_the_finger():
     traj = jf.simulate(jf.plants.finger(), jf.controllers.get("ndo_nftsm"), None, S.nominal())
     assert traj.t.shape == (6000,)
@@ -409,3 +418,73 @@ def test_bad_gains_and_objective_are_rejected():
         jf.make_cost(jf.plants.finger(), ctrl, objective="rmse")
     with pytest.raises(ValueError, match=r"infinite tendon_stiffness: use model='rigid'"):
         jf.simulate(jf.plants.liu(), ctrl, model="flexible", t_final=0.1)
+
+
+@pytest.mark.parametrize("kind", jf.sim.objective.KINDS)
+def test_every_objective_equals_its_trajectory_metric(kind):
+    """The cost path's accumulated integrals give the stored trajectory's metric, any window."""
+    plant, ctrl = jf.plants.finger(), jf.controllers.get("ndo_erlsmc")
+    scen = S.gaussian_noise(seed=2)
+    window = (0.2, 0.8)
+    objective = jf.Objective(kind, weights=(0.7, 0.3), window=window)
+    cost = jf.make_cost(plant, ctrl, scen, t_final=1.0, objective=objective)
+    traj = jf.simulate(plant, ctrl, None, scen, t_final=1.0)
+    metric = {
+        "paper": lambda: jf.metrics.paper_cost(traj, 0.7, 0.3, *window),
+        "mse": lambda: jf.metrics.mse(traj, *window),
+        "mae": lambda: jf.metrics.mae(traj, *window),
+        "iae": lambda: jf.metrics.iae(traj, *window),
+        "ise": lambda: jf.metrics.ise(traj, *window),
+        "itae": lambda: jf.metrics.itae(traj, *window),
+    }[kind]()
+    np.testing.assert_allclose(float(cost(ctrl.default_gains)), float(metric), rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "settings, match",
+    [
+        (dict(t_final=True), "t_final"),
+        (dict(t_final=1e9, dt=1e-3), "int32"),
+        (dict(dt=0.0), "dt"),
+        (dict(substeps=0), "substeps"),
+        (dict(integrator="rk5"), "integrator"),
+        (dict(model="soft"), "model"),
+    ],
+)
+def test_sim_config_rejects_bad_settings_with_the_name(settings, match):
+    with pytest.raises(ValueError, match=match):
+        jf.SimConfig(**settings)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(kind="l1"), "objective"),
+        (dict(window=(0.5, 0.2)), "empty window"),
+        (dict(window=(0.5,)), "window"),
+        (dict(weights=(1.0, float("nan"))), "finite"),
+    ],
+)
+def test_objective_rejects_bad_settings_with_the_name(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        jf.Objective(**kwargs)
+
+
+def test_pure_cost_is_one_program_for_every_plant_and_scenario():
+    """`make_cost(controller, config)` is cached; plant and scenario are data (no retrace)."""
+    ctrl = jf.controllers.get("ndo_pid")
+    plant = jf.plants.finger()
+    config = jf.SimConfig(t_final=0.2).resolve(plant)
+    cost = jf.make_cost(ctrl, config, jf.Objective("mse"))
+    assert jf.make_cost(ctrl, config, "mse") is cost
+    gains = as_arrays(ctrl.default_gains)
+    traced = jax.jit(chex.assert_max_traces(cost, n=1))
+    stiff = plant._replace(tendon_stiffness=plant.tendon_stiffness * 2.0)
+    values = [
+        float(traced(gains, p, S.gaussian_noise(seed=s))) for p in (plant, stiff) for s in (0, 1)
+    ]
+    assert len(set(values)) == 4  # four different data, four different costs, one trace
+    bound = jf.make_cost(plant, ctrl, S.gaussian_noise(seed=1), config, objective="mse")
+    assert float(bound(gains)) == pytest.approx(values[1], rel=1e-12)
+    with pytest.raises(ValueError, match="resolved"):
+        jf.make_cost(ctrl, jf.SimConfig(t_final=0.2))

@@ -3,15 +3,12 @@
 import math
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxfinger as jf  # noqa: E402
-from jaxfinger import scenarios as S  # noqa: E402
+import jaxfinger as jf
+from jaxfinger import scenarios as S
 
 DT = 1e-3
 
@@ -113,6 +110,7 @@ def test_noise_is_held_for_exactly_noise_hold(noisy_rollout):
     np.testing.assert_allclose(tau_d, samples[np.arange(1000) // 50, 0], rtol=1e-15)
 
 
+@pytest.mark.slow
 def test_held_noise_indexes_one_sample_per_hold(key):
     dist = jax.tree_util.tree_map(lambda x: jnp.full((3,), x, dtype=float), S.gaussian(hold=0.004))
     samples = S.noise_samples(dist, key, 20, 3, jnp.float64)

@@ -4,20 +4,17 @@ The multi-device checks run in a subprocess, because the number of (virtual CPU)
 fixed when JAX starts: ``XLA_FLAGS=--xla_force_host_platform_device_count=4``.
 """
 
+import os
+import subprocess
+import sys
+import textwrap
+
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import os  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import textwrap  # noqa: E402
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from jaxfinger import pso, sharding  # noqa: E402
+from jaxfinger import pso, sharding
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -84,7 +81,7 @@ MULTI_DEVICE_SCRIPT = textwrap.dedent(
 
     # The iteration really is partitioned: each device evaluates 12 / 4 = 3 particles.
     state = pso.init(kw["key"], lo, hi, 10, n_iterations=15)
-    hlo = pso._step.lower(state, pso.DEFAULT_PARAMS, f=None, evaluate=ev, bounds="reflect")
+    hlo = pso._step.lower(state, pso.DEFAULT_PARAMS, (), f=None, evaluate=ev, bounds="reflect")
     hlo = hlo.compile().as_text()
     assert "num_partitions=4" in hlo and "f64[3,2]" in hlo
 
@@ -103,6 +100,7 @@ MULTI_DEVICE_SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sharded_evaluation_on_4_devices_matches_unsharded_and_pso_results_agree():
     env = dict(os.environ)
     env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
@@ -151,6 +149,7 @@ def test_particle_sharding_splits_the_leading_axis_and_validates_device_count():
         sharding.particle_sharding(len(jax.devices()) + 1)
 
 
+@pytest.mark.slow
 def test_minimize_with_sharded_evaluate_on_one_device_matches_and_does_not_retrace():
     traces = []
 

@@ -1,22 +1,19 @@
 """Specifications of jaxfinger.tuning and the `jaxfinger tune` command (float64)."""
 
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
 import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import json  # noqa: E402
-import os  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import textwrap  # noqa: E402
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxfinger as jf  # noqa: E402
-from jaxfinger import cli, provenance, tuning  # noqa: E402
-from jaxfinger.paper import pso as paper_pso  # noqa: E402
+import jaxfinger as jf
+from jaxfinger import cli, provenance, tuning
+from jaxfinger.paper import pso as paper_pso
 
 T = 0.3  # s: every rollout here is short; the same T everywhere lets compilations be reused
 NFTSM = jf.controllers.get("ndo_nftsm")
@@ -98,6 +95,7 @@ def test_to_gains_and_from_gains_round_trip():
 # --- aggregation --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_aggregates_match_hand_computation():
     c = np.array([3.0, 1.0, 4.0, 1.0, 5.0, 9.0, 2.0, 6.0])
     agg = tuning.aggregate_costs
@@ -121,7 +119,7 @@ def test_robust_batch_is_the_full_product_with_common_seeds(plant):
     b = tuning.robust_batch(
         plant, 2, (0.8, 1.0, 1.2), tendon_stiffness=(0.5, 1.0), disturbances=("noise", "step")
     )
-    assert tuning.batch_size(b) == 3 * 2 * 2 * 2
+    assert jf.sim.batch.batch_size(b) == 3 * 2 * 2 * 2
     s = b.scenario
     np.testing.assert_allclose(s.inertia_scale, np.repeat([0.8, 1.0, 1.2], 8))
     ks = np.asarray(b.plant.tendon_stiffness)[:, 0] / float(plant.tendon_stiffness[0])
@@ -140,26 +138,37 @@ def test_robust_batch_is_the_full_product_with_common_seeds(plant):
         tuning.robust_batch(plant, 1, inertia=(0.0,))
 
 
+@pytest.mark.slow
 def test_robust_objective_aggregates_the_per_scenario_costs(plant, batch):
     space = tuning.search_space(NFTSM)
-    f = tuning.make_objective(plant, NFTSM, batch, space, aggregate="cvar", alpha=0.5, t_final=T)
+    problem = tuning.make_objective(
+        plant, NFTSM, batch, space, aggregate="cvar", alpha=0.5, t_final=T
+    )
+    f, data = problem.fitness, problem.data
     x = tuning.from_gains(space, NFTSM.default_gains)
-    per = np.asarray(jax.jit(f.per_scenario)(NFTSM.default_gains))
+    per = np.asarray(jax.jit(f.per_scenario)(NFTSM.default_gains, data.batch))
     assert per.shape == (4,) and np.all(np.isfinite(per))
     assert np.ptp(per) > 1e-3 * per.mean()  # the scenarios really differ
     worst_two = np.sort(per)[-2:]
-    np.testing.assert_allclose(float(jax.jit(f)(x)), worst_two.mean(), rtol=1e-12)
+    np.testing.assert_allclose(float(jax.jit(f)(x, data)), worst_two.mean(), rtol=1e-12)
+    np.testing.assert_allclose(problem.evaluate(NFTSM.default_gains), per, rtol=1e-12)
     np.testing.assert_allclose(float(tuning.aggregate_costs(per, "mean")), per.mean())
     assert float(tuning.aggregate_costs(per, "worst")) == per.max()
 
 
+@pytest.mark.slow
 def test_particles_x_scenarios_vmap_equals_loops(plant, batch):
     space = tuning.search_space(NFTSM)
-    f = tuning.make_objective(plant, NFTSM, batch, space, t_final=T)
+    problem = tuning.make_objective(plant, NFTSM, batch, space, t_final=T)
+    f, data = problem.fitness, problem.data
     xs = jnp.asarray([[0.01, 15.0, 40.205], [0.003, 5.0, 200.0], [0.1, 60.0, 8.0]])
-    per = jax.jit(jax.vmap(lambda x: f.per_scenario(tuning.to_gains(space, x, f.base_gains))))(xs)
+
+    def per_scenario(x, data):
+        return f.per_scenario(tuning.to_gains(space, x, data.base_gains), data.batch)
+
+    per = jax.jit(jax.vmap(per_scenario, in_axes=(0, None)))(xs, data)
     assert per.shape == (3, 4)
-    swarm = np.asarray(jax.jit(jax.vmap(f))(xs))
+    swarm = np.asarray(jax.jit(jax.vmap(f, in_axes=(0, None)))(xs, data))
     loop = np.zeros((3, 4))
     for i in range(3):
         gains = tuning.to_gains(space, xs[i], NFTSM.default_gains)
@@ -172,13 +181,25 @@ def test_particles_x_scenarios_vmap_equals_loops(plant, batch):
     np.testing.assert_allclose(swarm, loop.mean(axis=1), rtol=1e-9)
 
 
-def test_objective_is_cached_per_data_and_settings(plant, scen):
+@pytest.mark.slow
+def test_one_compiled_fitness_serves_every_data_of_the_same_shapes(plant, scen):
+    """The fitness is static and compared by value; plant and scenarios are data."""
     a = tuning.make_objective(plant, NFTSM, scen, t_final=T)
-    assert tuning.make_objective(plant, NFTSM, jf.scenarios.gaussian_noise(seed=0), t_final=T) is a
-    assert (
-        tuning.make_objective(plant, NFTSM, jf.scenarios.gaussian_noise(seed=1), t_final=T) is not a
-    )
-    assert tuning.make_objective(plant, NFTSM, scen, t_final=T, objective="mse") is not a
+    b = tuning.make_objective(plant, NFTSM, jf.scenarios.gaussian_noise(seed=1), t_final=T)
+    c = tuning.make_objective(plant, NFTSM, scen, t_final=T, objective="mse")
+    assert a.fitness == b.fitness and hash(a.fitness) == hash(b.fitness)
+    assert a.fitness != c.fitness
+    traces = []
+
+    def fitness_cost(x, data):
+        traces.append(1)  # runs only while tracing
+        return a.fitness(x, data)
+
+    fn = jax.jit(jax.vmap(fitness_cost, in_axes=(0, None)))
+    xs = jnp.asarray([[0.01, 15.0, 40.205], [0.003, 5.0, 200.0]])
+    costs_a, costs_b = np.asarray(fn(xs, a.data)), np.asarray(fn(xs, b.data))
+    assert len(traces) == 1  # another noise seed: data, not a new program
+    assert np.all(costs_a != costs_b)  # ...and it really is other data
 
 
 # --- tune ---------------------------------------------------------------------------------------
@@ -198,6 +219,7 @@ def tuned(plant, scen):
     )
 
 
+@pytest.mark.slow
 def test_tune_beats_the_table1_gains_and_reports_true_costs(plant, scen, tuned):
     res = tuned
     assert res.cost_pso < res.cost_default_gains
@@ -216,6 +238,7 @@ def test_tune_beats_the_table1_gains_and_reports_true_costs(plant, scen, tuned):
     json.dumps(provenance.to_jsonable(res.settings))  # provenance is JSON-ready
 
 
+@pytest.mark.slow
 def test_resume_equals_uninterrupted(plant, scen, tuned, tmp_path):
     """Interrupted in PSO, then in refinement, then resumed: the uninterrupted result, exactly."""
     kwargs = dict(
@@ -286,6 +309,7 @@ SHARDED_SCRIPT = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sharded_tune_equals_unsharded_on_four_cpu_devices():
     env = dict(os.environ)
     env["XLA_FLAGS"] = env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4"
@@ -308,6 +332,7 @@ def test_sharded_tune_equals_unsharded_on_four_cpu_devices():
 # --- the command line ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_writes_loadable_gains_and_provenance(plant, scen, tmp_path):
     out = tmp_path / "run"
     argv = ["tune", "--controller", "ndo_nftsm", "--particles", str(PARTICLES)]
@@ -373,12 +398,13 @@ def test_cli_bad_input_is_one_line_and_exit_2(extra, needle, tmp_path, capsys):
     rc = cli.main(["tune", *extra, "--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert rc == 2
-    assert len(err.splitlines()) == 1 and needle in err and err.startswith("jaxfinger tune: error")
+    assert len(err.splitlines()) == 1 and needle in err and err.startswith("jaxfinger: error:")
 
 
 # --- the paper's PSO experiment -----------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_pso_experiment_quick_returns_the_report_data(tmp_path):
     out = paper_pso.pso_experiment(quick=True, seed=0)
     hist = out["history"]

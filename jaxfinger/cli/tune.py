@@ -15,7 +15,8 @@ Writes into `--out`:
 - `refinement.png` and `summary.md` (costs before/after refinement, Table 3 metrics);
 - `checkpoints/` (`pso.npz`, `refine.npz`): `--resume` continues an interrupted run exactly.
 
-Bad input gives a one-line error on stderr and exit status 2; Ctrl-C checkpoints, then exits 130.
+Bad input raises `CLIError` (one line on stderr, exit status 2); Ctrl-C checkpoints, then exits
+130.
 """
 
 from __future__ import annotations
@@ -30,13 +31,9 @@ import time
 
 import numpy as np
 
-__all__ = ["add_parser", "main", "run"]
+from .common import PROG, CLIError, require_positive
 
-_PROG = "jaxfinger tune"
-
-
-class _UsageError(ValueError):
-    """Bad command-line input (reported on one line, exit status 2)."""
+__all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -106,52 +103,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=int, default=5, help="checkpoint period (default 5)")
     p.add_argument("--sharded", action="store_true", help="spread particles over all devices")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument(
-        "--x64",
-        action="store_true",
-        help="float64 (also: environment variable JAX_ENABLE_X64=1); recorded in the provenance",
-    )
     p.set_defaults(func=run)
     return p
-
-
-class _Parser(argparse.ArgumentParser):
-    """Usage errors on one line (no usage dump), exit status 2."""
-
-    def error(self, message):
-        raise _UsageError(f"{message} (see '{self.prog} --help')")
-
-
-def main(argv=None) -> int:
-    """Stand-alone entry point: `python -m jaxfinger.tune_cli tune --controller ...`.
-
-    `jaxfinger tune` (the package's `cli.py`) registers the same parser with `add_parser`.
-    """
-    parser = _Parser(prog="jaxfinger")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_parser(sub)
-    try:
-        args = parser.parse_args(argv)
-    except _UsageError as err:
-        return _error(str(err))
-    return args.func(args)
-
-
-def _error(message: str) -> int:
-    first = " ".join(str(message).split())  # one line, whatever the exception said
-    print(f"{_PROG}: error: {first}", file=sys.stderr)
-    return 2
 
 
 def _floats(text: str, what: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise _UsageError(
+        raise CLIError(
             f"--{what} must be a comma-separated list of numbers, got {text!r}"
         ) from None
     if not values:
-        raise _UsageError(f"--{what} must not be empty")
+        raise CLIError(f"--{what} must not be empty")
     return values
 
 
@@ -159,55 +123,48 @@ def _validate(args) -> None:
     from .. import controllers
     from ..dynamics import plants
     from ..optim import tuning
-    from ..sim import rollout, scenarios
+    from ..sim import scenarios
+    from ..sim.objective import KINDS as objective_kinds
 
     if args.controller not in controllers.NAMES:
-        raise _UsageError(
-            f"unknown controller {args.controller!r}; valid: {list(controllers.NAMES)}"
-        )
+        raise CLIError(f"unknown controller {args.controller!r}; valid: {list(controllers.NAMES)}")
     if args.plant not in plants.PRESETS:
-        raise _UsageError(f"unknown plant {args.plant!r}; valid: {sorted(plants.PRESETS)}")
+        raise CLIError(f"unknown plant {args.plant!r}; valid: {sorted(plants.PRESETS)}")
     if args.robust and args.scenario is not None:
-        raise _UsageError("--scenario and --robust are mutually exclusive")
+        raise CLIError("--scenario and --robust are mutually exclusive")
     if args.scenario is not None and args.scenario not in scenarios.PRESETS:
-        raise _UsageError(f"unknown scenario {args.scenario!r}; valid: {sorted(scenarios.PRESETS)}")
+        raise CLIError(f"unknown scenario {args.scenario!r}; valid: {sorted(scenarios.PRESETS)}")
     for name in ("particles", "iterations", "noise_seeds", "checkpoint_every"):
         if getattr(args, name) < 1:
-            raise _UsageError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+            raise CLIError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.refine_steps < 0:
-        raise _UsageError(f"--refine-steps must be >= 0, got {args.refine_steps}")
-    for name in ("t_final", "dt", "learning_rate"):
-        value = getattr(args, name)
-        if not (math.isfinite(value) and value > 0):
-            raise _UsageError(f"--{name.replace('_', '-')} must be a number > 0, got {value}")
+        raise CLIError(f"--refine-steps must be >= 0, got {args.refine_steps}")
+    require_positive(args.t_final, "--t-final", "s")
+    require_positive(args.dt, "--dt", "s")
+    require_positive(args.learning_rate, "--learning-rate")
     if args.dt > args.t_final:
-        raise _UsageError(f"--dt={args.dt} must not exceed --t-final={args.t_final}")
+        raise CLIError(f"--dt={args.dt} must not exceed --t-final={args.t_final}")
     if args.aggregate not in tuning.AGGREGATES:
-        raise _UsageError(
-            f"unknown --aggregate {args.aggregate!r}; valid: {list(tuning.AGGREGATES)}"
-        )
+        raise CLIError(f"unknown --aggregate {args.aggregate!r}; valid: {list(tuning.AGGREGATES)}")
     if not 0 < args.alpha <= 1:
-        raise _UsageError(f"--alpha must be in (0, 1], got {args.alpha}")
-    if args.objective not in rollout.OBJECTIVES:
-        raise _UsageError(
-            f"unknown --objective {args.objective!r}; valid: {list(rollout.OBJECTIVES)}"
-        )
+        raise CLIError(f"--alpha must be in (0, 1], got {args.alpha}")
+    if args.objective not in objective_kinds:
+        raise CLIError(f"unknown --objective {args.objective!r}; valid: {list(objective_kinds)}")
     kinds = [k.strip() for k in args.disturbances.split(",") if k.strip()]
     bad = [k for k in kinds if k not in tuning.DISTURBANCE_KINDS]
     if bad or not kinds:
-        raise _UsageError(
+        raise CLIError(
             f"unknown --disturbances {bad or args.disturbances!r}; "
             f"valid: {list(tuning.DISTURBANCE_KINDS)}"
         )
     inertia = _floats(args.inertia, "inertia")
     if any(not (v > 0 and math.isfinite(v)) for v in inertia):
-        raise _UsageError(f"--inertia scales must be > 0, got {args.inertia}")
+        raise CLIError(f"--inertia scales must be > 0, got {args.inertia}")
     if args.smooth_phi is not None:
         gains = controllers.get(args.controller).default_gains
         if "phi" not in gains._fields:
-            raise _UsageError(f"--smooth-phi: controller {args.controller} has no gain phi")
-        if not (math.isfinite(args.smooth_phi) and args.smooth_phi > 0):
-            raise _UsageError(f"--smooth-phi must be a number > 0, got {args.smooth_phi}")
+            raise CLIError(f"--smooth-phi: controller {args.controller} has no gain phi")
+        require_positive(args.smooth_phi, "--smooth-phi")
 
 
 def _history_csv(names, hist) -> str:
@@ -235,47 +192,39 @@ def _refine_csv(history) -> str:
 
 
 def run(args) -> int:
-    """Run `jaxfinger tune` for parsed arguments; returns the exit status."""
-    if getattr(args, "x64", False):
-        import jax
+    """Run `jaxfinger tune` for parsed arguments; returns the exit status (130 on Ctrl-C)."""
+    from ..io import files
 
-        # Before any array of this run exists (the package import creates none on the hot path).
-        jax.config.update("jax_enable_x64", True)
+    _validate(args)
+    out = os.path.abspath(args.out or os.path.join("results", f"tune_{args.controller}"))
     try:
-        _validate(args)
-        out = os.path.abspath(args.out or os.path.join("results", f"tune_{args.controller}"))
-
-        from ..io import files
-
         files.check_writable_dir(out)
-    except _UsageError as err:
-        return _error(str(err))
     except OSError as err:
-        return _error(f"cannot write to the output folder: {err}")
+        raise CLIError(f"cannot write to the output folder: {err}") from None
     try:
         return _run(args, out)
     except KeyboardInterrupt:
         print(
-            f"{_PROG}: interrupted; checkpoints are in {os.path.join(out, 'checkpoints')}, "
+            f"{PROG} tune: interrupted; checkpoints are in {os.path.join(out, 'checkpoints')}, "
             "rerun with --resume to continue",
             file=sys.stderr,
         )
         return 130
     except (ValueError, TypeError) as err:
-        return _error(str(err))
+        raise CLIError(err) from None
 
 
 def _run(args, out: str) -> int:
     import jax
-    import optax
 
-    from .. import controllers
+    from .. import controllers, paper
     from ..dynamics import plants
     from ..io import files, provenance
     from ..optim import refine, tuning
-    from ..paper import pso as paper_pso
     from ..plotting import tuning as tuning_plots
     from ..sim import metrics, rollout, scenarios
+    from ..sim.batch import as_batch
+    from ..sim.config import SimConfig
 
     t_start = time.perf_counter()
     plant = plants.get(args.plant)
@@ -298,15 +247,12 @@ def _run(args, out: str) -> int:
     else:
         name = args.scenario or "gaussian_noise"
         kwargs = {"seed": args.seed} if name in ("gaussian_noise", "initial_error") else {}
-        batch = tuning.as_batch(plant, scenarios.get(name, **kwargs))
+        batch = as_batch(plant, scenarios.get(name, **kwargs))
         scenario_desc = {"robust": False, "scenario": name, **kwargs}
     labels = tuning.describe_batch(plant, batch)
     smoothing = None
     if args.smooth_phi is not None:
         smoothing = refine.Smoothing(gain="phi", start=args.smooth_phi)
-    optimizer = refine.DEFAULT_OPTIMIZER if args.learning_rate == 1e-2 else None
-    if optimizer is None:
-        optimizer = optax.adam(args.learning_rate)
     res = tuning.tune(
         plant,
         ctrl,
@@ -323,15 +269,14 @@ def _run(args, out: str) -> int:
         aggregate=args.aggregate,
         alpha=args.alpha,
         objective=args.objective,
-        t_final=args.t_final,
-        dt=args.dt,
-        optimizer=optimizer,
+        config=SimConfig(t_final=args.t_final, dt=args.dt),
+        learning_rate=args.learning_rate,
         smoothing=smoothing,
     )
     t_tune = time.perf_counter() - t_start
     space = res.space
     names = list(space.names)
-    pso_gains = tuning.to_gains(space, res.pso_result.best_position, res.objective.base_gains)
+    pso_gains = tuning.to_gains(space, res.pso_result.best_position, res.problem.base_gains)
     written = []
 
     def path(name):
@@ -339,7 +284,7 @@ def _run(args, out: str) -> int:
         return os.path.join(out, name)
 
     # Metrics of each gain set on the first scenario (its true plant), Table 3 style.
-    cfg = res.objective.config
+    cfg = res.problem.config
     first_plant = jax.tree.map(lambda x: x[0], batch.plant)._replace(jbar=plant.jbar)
     first_scen = jax.tree.map(lambda x: x[0], batch.scenario)
     candidates = {"table1": ctrl.default_gains, "pso": pso_gains}
@@ -348,18 +293,10 @@ def _run(args, out: str) -> int:
     trajs, table = {}, {}
     for label, gains in candidates.items():
         gains = tuning.as_float_gains(gains)  # one compiled rollout for the three
-        traj = rollout.simulate(
-            first_plant,
-            ctrl,
-            gains,
-            first_scen,
-            t_final=args.t_final,
-            dt=args.dt,
-            substeps=cfg.substeps,
-        )
+        traj = rollout.simulate(first_plant, ctrl, gains, first_scen, cfg)
         trajs[label] = traj
         table[label] = {
-            "cost": res.objective.cost_of(gains),
+            "cost": res.problem.cost_of(gains),
             "mse": float(metrics.mse(traj)),
             "mae": float(metrics.mae(traj)),
             "chattering_index": float(metrics.chattering_index(traj)),
@@ -385,7 +322,7 @@ def _run(args, out: str) -> int:
         files.atomic_write_text(path("refine_history.csv"), _refine_csv(rr.history))
     files.atomic_savez(path("history.npz"), **arrays)
     tuning_plots.plot_fitness(hist.best_fitness, hist.mean_fitness, path("fig05_pso_fitness.png"))
-    reference = paper_pso.PAPER_OPTIMUM if ctrl.name == "ndo_nftsm" else None
+    reference = paper.PAPER_OPTIMUM if ctrl.name == "ndo_nftsm" else None
     tuning_plots.plot_parameters(
         names, hist.best_position, path("fig06_pso_parameters.png"), reference=reference
     )
@@ -486,7 +423,3 @@ def _summary(args, res, table, labels, wall, scenario_desc) -> str:
         "",
     ]
     return "\n".join(lines)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -82,16 +82,45 @@ class SearchRange(NamedTuple):
 class Controller:
     """A control law: pure functions plus its gains' defaults, bounds and search space.
 
-    Hashable by identity, so it can be a static argument of `jax.jit`.
+    Hashable by identity, so it can be a static argument of `jax.jit`: build it once (at module
+    level, or cached as `jf.controllers.get` does) so that compiled programs are reused.
+
+    Attributes:
+      name: a short identifier (provenance, messages).
+      init: `init(gains, nominal, obs0) -> state`, the controller state (any pytree).
+      step: `step(gains, nominal, state, obs) -> (ControlOutput(tau, d_hat, s), state)`; `tau`
+        (n,) N m is the commanded torque (the rollout saturates it at the plant's limit).
+      default_gains: the gains container: a NamedTuple whose fields are numbers or (n,) arrays
+        (one per joint). It is pytree data, always an argument, never closed over.
+      bounds: `{gain: Bound}` allowed ranges, checked by `validate` on concrete values; a gain
+        without a bound is only checked for NaN. Optional.
+      search_space: `{gain: SearchRange}` default PSO ranges of the tuned gains; needed only by
+        `jf.tuning.search_space` without explicit `bounds`. Optional.
+      description: one line for listings.
     """
 
     name: str
     init: Callable[[Any, Nominal, Observation], Any]
     step: Callable[[Any, Nominal, Any, Observation], tuple[ControlOutput, Any]]
     default_gains: Any
-    bounds: Mapping[str, Bound]
-    search_space: Mapping[str, SearchRange]
+    bounds: Mapping[str, Bound] = dataclasses.field(default_factory=dict)
+    search_space: Mapping[str, SearchRange] = dataclasses.field(default_factory=dict)
     description: str = ""
+
+    def __post_init__(self):
+        fields = getattr(self.default_gains, "_fields", None)
+        if fields is None:
+            raise TypeError(
+                f"controller {self.name!r}: default_gains must be a NamedTuple of gains, got "
+                f"{type(self.default_gains).__name__}"
+            )
+        for what, mapping in (("bounds", self.bounds), ("search_space", self.search_space)):
+            unknown = sorted(set(mapping) - set(fields))
+            if unknown:
+                raise ValueError(
+                    f"controller {self.name!r}: {what} names unknown gain(s) {unknown}; "
+                    f"gains: {list(fields)}"
+                )
 
     @property
     def gains_type(self) -> type:
@@ -124,8 +153,8 @@ class Controller:
             arr = np.asarray(value)
             if np.any(np.isnan(arr)):
                 raise ValueError(f"{self.name} gain {field} is NaN")
-            bound = self.bounds[field]
-            if not bound.contains(arr):
+            bound = self.bounds.get(field)
+            if bound is not None and not bound.contains(arr):
                 raise ValueError(
                     f"{self.name} gain {field}={arr.tolist()} is outside its allowed range "
                     f"{bound.describe()}"

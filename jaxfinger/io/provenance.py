@@ -59,7 +59,8 @@ def _float(x: float) -> float | str:
 def to_jsonable(obj: Any) -> Any:
     """A JSON-safe copy of `obj` (dicts, lists, str, int, finite float, bool, None).
 
-    NamedTuples become dicts of their fields, NumPy/JAX arrays nested lists, NumPy scalars
+    NamedTuples become dicts of their fields, objects with an `as_dict()` (`SimConfig`,
+    `Objective`) its dict, NumPy/JAX arrays nested lists, NumPy scalars
     Python numbers, non-finite floats the strings `"Infinity"`, `"-Infinity"`, `"NaN"`; tuples
     and sets become lists; other objects their `str`.
 
@@ -79,6 +80,8 @@ def to_jsonable(obj: Any) -> Any:
         return bool(obj)
     if isinstance(obj, tuple) and hasattr(obj, "_asdict"):  # NamedTuple
         return {k: to_jsonable(v) for k, v in obj._asdict().items()}
+    if hasattr(obj, "as_dict") and not isinstance(obj, type):  # SimConfig, Objective, ...
+        return to_jsonable(obj.as_dict())
     if isinstance(obj, Mapping):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple | set | frozenset):

@@ -58,6 +58,8 @@ from jax import lax
 
 from ..io import checkpoint
 from ..io import progress as progress_lib
+from . import driver
+from .space import to_internal, to_user
 
 __all__ = [
     "BOUNDS_MODES",
@@ -263,21 +265,8 @@ def _prepare_bounds(lower, upper, scale) -> tuple[Array, Array, Array]:
 # Spaces.
 
 
-def _to_internal(x: Array, scale: Array) -> Array:
-    # Double where: log10 never sees the (possibly <= 0) linear coordinates it does not use.
-    safe = jnp.where(scale, x, 1.0)
-    return jnp.where(scale, jnp.log10(safe), x)
-
-
-def _to_user(z: Array, scale: Array, lower: Array, upper: Array) -> Array:
-    safe = jnp.where(scale, z, 0.0)
-    x = jnp.where(scale, jnp.power(10.0, safe).astype(z.dtype), z)
-    # 10**log10(b) can miss b by an ulp; clipping keeps every evaluated point inside the box.
-    return jnp.clip(x, lower, upper)
-
-
 def _internal_bounds(state: PSOState) -> tuple[Array, Array]:
-    return _to_internal(state.lower, state.scale), _to_internal(state.upper, state.scale)
+    return to_internal(state.lower, state.scale), to_internal(state.upper, state.scale)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -329,7 +318,7 @@ def _init(key, lower, upper, scale, params, n_iterations, *, n_particles) -> PSO
     n = n_particles
     dtype = lower.dtype
     dim = lower.shape[0]
-    lo, hi = _to_internal(lower, scale), _to_internal(upper, scale)
+    lo, hi = to_internal(lower, scale), to_internal(upper, scale)
     k_state, k_pos, k_vel = jax.random.split(key, 3)
     u = jax.random.uniform(k_pos, (n, dim), dtype=dtype)
     position = jnp.clip(lo + u * (hi - lo), lo, hi)
@@ -361,7 +350,7 @@ def ask(state: PSOState) -> Array:
     Returns:
         (n, dim) positions in user (linear) space, inside ``[lower, upper]``.
     """
-    return _to_user(state.position, state.scale, state.lower, state.upper)
+    return to_user(state.position, state.scale, state.lower, state.upper)
 
 
 def _inertia(state: PSOState, params: PSOParams) -> Array:
@@ -466,7 +455,7 @@ def tell(
 @jax.jit
 def best_position(state: PSOState) -> Array:
     """Returns the swarm's best position so far, (dim,), in user space."""
-    return _to_user(state.global_best_position, state.scale, state.lower, state.upper)
+    return to_user(state.global_best_position, state.scale, state.lower, state.upper)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -476,6 +465,7 @@ def best_position(state: PSOState) -> Array:
 def _iteration(
     state: PSOState,
     params: PSOParams,
+    data: tuple,
     *,
     f: Callable | None,
     evaluate: Callable | None,
@@ -483,7 +473,10 @@ def _iteration(
 ) -> tuple[PSOState, PSOHistory]:
     """ask -> evaluate -> tell, plus the history row of this iteration."""
     positions = ask(state)
-    fitness = jax.vmap(f)(positions) if evaluate is None else evaluate(positions)
+    if evaluate is not None:
+        fitness = evaluate(positions, *data)
+    else:
+        fitness = jax.vmap(f, in_axes=(0, *(None for _ in data)))(positions, *data)
     fitness = jnp.asarray(fitness)
     if fitness.shape != state.best_fitness.shape:
         what = "f must return a scalar" if evaluate is None else "evaluate must return (n,)"
@@ -517,21 +510,24 @@ def run(
     params: PSOParams,
     n_iterations: int,
     *,
+    data: tuple = (),
     bounds: str = "reflect",
     evaluate: Callable | None = None,
 ) -> tuple[PSOState, PSOHistory]:
     """Runs ``n_iterations`` PSO iterations in one ``lax.scan`` (pure; jit- and vmap-able).
 
     Args:
-        f: fitness of ONE position, (dim,) -> (); vmapped over the swarm. May be ``None`` when
-            ``evaluate`` is given.
+        f: fitness of ONE position, ``f(x, *data)``, (dim,) -> (); vmapped over the swarm. May
+            be ``None`` when ``evaluate`` is given.
         state: initial state (e.g. from :func:`init`, or a previous run to continue it).
         params: hyperparameters (may be traced / batched).
         n_iterations: number of iterations to scan (static). The inertia schedule follows the
             state's ``n_iterations`` horizon, not this number, so a run split into pieces
             equals the run in one piece.
+        data: extra arguments of ``f`` (a tuple of pytrees, traced, shared by every particle).
         bounds: bound handling, one of :data:`BOUNDS_MODES`.
-        evaluate: optional batched fitness, (n, dim) -> (n,), used instead of ``vmap(f)``.
+        evaluate: optional batched fitness, ``evaluate(x, *data)``, (n, dim) -> (n,), used
+            instead of ``vmap(f)``.
 
     Returns:
         ``(final_state, history)`` with history arrays of leading size ``n_iterations``.
@@ -544,7 +540,7 @@ def run(
         _check_params(params)
 
     def body(s, _):
-        return _iteration(s, params, f=f, evaluate=evaluate, bounds=bounds)
+        return _iteration(s, params, data, f=f, evaluate=evaluate, bounds=bounds)
 
     return lax.scan(body, state, None, length=n_iterations)
 
@@ -589,6 +585,7 @@ def minimize(
     upper: Any,
     *,
     key: Array,
+    data: tuple = (),
     n_particles: int = 20,
     n_iterations: int = 30,
     params: PSOParams | None = None,
@@ -611,11 +608,14 @@ def minimize(
     same function objects (not a fresh lambda per call) to reuse the compilation.
 
     Args:
-        f: fitness of ONE position, (dim,) -> () (lower is better), vmapped over the swarm.
-            Ignored (may be ``None``) when ``evaluate`` is given.
+        f: fitness of ONE position, ``f(x, *data)``, (dim,) -> () (lower is better), vmapped
+            over the swarm. Ignored (may be ``None``) when ``evaluate`` is given.
         lower: (dim,) lower bounds (user space).
         upper: (dim,) upper bounds, ``lower < upper``.
         key: PRNG key; the run is a deterministic function of it.
+        data: extra arguments of ``f`` (a tuple of pytrees: plant, scenarios, base gains...),
+            passed to the compiled iteration as data, so one compilation serves every data of
+            the same shapes.
         n_particles: swarm size ``>= 1``.
         n_iterations: total iterations ``>= 1``; also the horizon of the inertia schedule.
         params: hyperparameters (default :class:`PSOParams`, the paper's values).
@@ -634,8 +634,9 @@ def minimize(
             a preemptible job can always pass ``resume=True``). The result is bitwise equal to
             the uninterrupted run. The checkpoint must come from the same key, bounds, scale,
             swarm size, ``n_iterations``, params and bounds mode (else ``ValueError``).
-        evaluate: optional batched fitness, (n, dim) positions -> (n,) fitness, used instead
-            of ``vmap(f)`` (e.g. :func:`jaxfinger.sharding.shard_evaluate`). Must be traceable.
+        evaluate: optional batched fitness, ``evaluate(x, *data)``: (n, dim) positions -> (n,)
+            fitness, used instead of ``vmap(f)`` (e.g. :func:`jaxfinger.scale.sharding.
+            shard_evaluate`). Must be traceable.
         callback: optional ``callback(iteration, state, row)`` called on the host after every
             iteration (1-based count, new state, this iteration's history row). Raising
             ``KeyboardInterrupt`` in it acts like Ctrl-C.
@@ -653,6 +654,8 @@ def minimize(
     """
     if evaluate is None and not callable(f):
         raise ValueError("f must be callable (or pass evaluate)")
+    if not isinstance(data, tuple):
+        raise ValueError(f"data must be a tuple of f's extra arguments, got {type(data).__name__}")
     if evaluate is not None and not callable(evaluate):
         raise ValueError("evaluate must be callable: (n, dim) positions -> (n,) fitness")
     n_particles = _check_positive_int("n_particles", n_particles)
@@ -726,38 +729,41 @@ def minimize(
 
     t0 = time.perf_counter()
     if start < stop:
-        state = _place_for_step(state, params, f=f_static, evaluate=evaluate, bounds=bounds)
+        state = _place_for_step(state, params, data, f=f_static, evaluate=evaluate, bounds=bounds)
     compile_time_s = time.perf_counter() - t0
 
     bar = progress_lib.Progress(total=n_iterations, start=start) if progress else None
+
+    def step(_: int) -> bool:
+        nonlocal state
+        out = _step(state, params, data, f=f_static, evaluate=evaluate, bounds=bounds)
+        rows.append(out[1])
+        state = out[0]
+        if need_host:
+            best_trace.append(float(out[1].best_fitness))
+        return False
+
+    def report(it: int) -> None:
+        if bar is not None:
+            bar.update(it, best_trace[-1], float(rows[-1].mean_fitness))
+        if callback is not None:
+            callback(it, state, rows[-1])
+
     t0 = time.perf_counter()
-    it = start
     try:
-        while it < stop:
-            if _stalled(best_trace, ftol, stall_window):
-                stopped_early = True
-                break
-            out = _step(state, params, f=f_static, evaluate=evaluate, bounds=bounds)
-            rows.append(out[1])
-            state = out[0]
-            it += 1
-            if need_host:
-                row = out[1]
-                best_trace.append(float(row.best_fitness))
-                if bar is not None:
-                    bar.update(it, best_trace[-1], float(row.mean_fitness))
-                if callback is not None:
-                    callback(it, state, row)
-            if checkpoint_every is not None and it % checkpoint_every == 0:
-                save(state)
+        it, stopped_early = driver.run_loop(
+            step,
+            start=start,
+            stop=stop,
+            save=None if checkpoint_path is None else lambda: save(state),
+            every=checkpoint_every,
+            report=report if (progress or callback is not None) else None,
+            should_stop=lambda: _stalled(best_trace, ftol, stall_window),
+        )
         # A run that used its whole budget did not stop early, even if it was stalled.
         if not stopped_early and it < n_iterations and _stalled(best_trace, ftol, stall_window):
             stopped_early = True
         jax.block_until_ready(state)
-    except KeyboardInterrupt:
-        if checkpoint_path is not None:
-            save(state)
-        raise
     finally:
         if bar is not None:
             bar.close()
@@ -777,7 +783,7 @@ def minimize(
     )
 
 
-def _place_for_step(state: PSOState, params: PSOParams, **static) -> PSOState:
+def _place_for_step(state: PSOState, params: PSOParams, data: tuple, **static) -> PSOState:
     """Compiles the iteration and places ``state`` where the iteration puts its output.
 
     An evaluator that shards over a device mesh makes the iteration return the state on that
@@ -789,27 +795,18 @@ def _place_for_step(state: PSOState, params: PSOParams, **static) -> PSOState:
     if isinstance(mesh, jax.sharding.Mesh):
         replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
         state = jax.device_put(state, replicated)
-    compiled = _step.lower(state, params, **static).compile()
+    compiled = _step.lower(state, params, data, **static).compile()
     out_shardings = compiled.output_shardings[0]
     same = jax.tree.map(lambda a, s: a.sharding == s, state, out_shardings)
     if not all(jax.tree.leaves(same)):
         state = jax.device_put(state, out_shardings)
-        _step.lower(state, params, **static).compile()
+        _step.lower(state, params, data, **static).compile()
     return state
 
 
 def _load_checkpoint(path, state: PSOState, empty_row: PSOHistory, meta: dict):
     """Loads a minimize checkpoint after checking it belongs to this run."""
-    saved = checkpoint.load_metadata(path)
-    mismatched = [k for k, v in meta.items() if saved.get(k) != v]
-    if mismatched:
-        details = ", ".join(
-            f"{k}: checkpoint {saved.get(k)!r} vs now {meta[k]!r}" for k in mismatched
-        )
-        raise ValueError(
-            f"checkpoint {os.fspath(path)!r} does not match this run ({details}); resume with "
-            "the same settings, or remove the file to start over"
-        )
+    saved = driver.check_resume(path, meta, "PSO")
     k = int(saved["iteration"])
     like_history = jax.tree.map(lambda a: jnp.zeros((k, *a.shape), a.dtype), empty_row)
     tree, _ = checkpoint.load(path, {"state": state, "history": like_history})
@@ -839,9 +836,9 @@ def _init_batch(keys, lower, upper, scale, params, *, n_particles, n_iterations,
 # program XLA may simplify them together (e.g. fold the now-constant schedule horizon), and the
 # batch would then differ from the swarms run one by one in the last bits.
 @partial(jax.jit, static_argnames=("f", "evaluate", "bounds", "n_iterations", "param_axes"))
-def _run_batch(states, params, *, f, evaluate, bounds, n_iterations, param_axes):
+def _run_batch(states, params, data, *, f, evaluate, bounds, n_iterations, param_axes):
     def one(state, p):
-        return run(f, state, p, n_iterations, bounds=bounds, evaluate=evaluate)
+        return run(f, state, p, n_iterations, data=data, bounds=bounds, evaluate=evaluate)
 
     return jax.vmap(one, in_axes=(0, param_axes))(states, params)
 
@@ -852,6 +849,7 @@ def minimize_batch(
     upper: Any,
     *,
     keys: Array,
+    data: tuple = (),
     n_particles: int = 20,
     n_iterations: int = 30,
     params: PSOParams | None = None,
@@ -866,9 +864,10 @@ def minimize_batch(
     stopping, no checkpoints: the computation is a single ``lax.scan``).
 
     Args:
-        f: fitness of ONE position, (dim,) -> ().
+        f: fitness of ONE position, ``f(x, *data)``, (dim,) -> ().
         lower: (dim,) lower bounds, shared by all swarms.
         upper: (dim,) upper bounds.
+        data: extra arguments of ``f``, shared by every swarm.
         keys: (n_swarms,) typed keys or (n_swarms, 2) raw keys, one per swarm (e.g.
             ``jax.random.split(key, n_swarms)``).
         n_particles: particles per swarm.
@@ -926,10 +925,10 @@ def minimize_batch(
         n_iterations=n_iterations,
         param_axes=param_axes,
     )
-    _run_batch.lower(states, params, **kwargs).compile()
+    _run_batch.lower(states, params, data, **kwargs).compile()
     compile_time_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    state, history = jax.block_until_ready(_run_batch(states, params, **kwargs))
+    state, history = jax.block_until_ready(_run_batch(states, params, data, **kwargs))
     run_time_s = time.perf_counter() - t0
     return PSOResult(
         best_position=jax.vmap(best_position)(state),

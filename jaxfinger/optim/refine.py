@@ -40,9 +40,20 @@ import optax
 
 from ..io import checkpoint as checkpoint_lib
 from ..io import progress as progress_lib
-from .tuning import SearchSpace, _check_inside, as_float_gains, from_gains, to_gains
+from ..sim.cost import BoundCost
+from . import driver
+from .space import (
+    SearchSpace,
+    as_float_gains,
+    check_inside,
+    from_gains,
+    to_gains,
+    to_internal,
+    to_user,
+)
 
 __all__ = [
+    "DEFAULT_LEARNING_RATE",
     "DEFAULT_OPTIMIZER",
     "RefineHistory",
     "RefineResult",
@@ -54,9 +65,11 @@ __all__ = [
     "to_unconstrained",
 ]
 
-#: Adam with learning rate 1e-2 in the logit space (about 1 % of a box per step at its centre).
-#: A module-level object so that repeated `refine` calls hit the same compilation.
-DEFAULT_OPTIMIZER = optax.adam(1e-2)
+#: Adam in the logit space, its learning rate data (`optax.inject_hyperparams`): one compiled
+#: step serves every learning rate. Default rate 1e-2 (about 1 % of a box per step at its
+#: centre).
+DEFAULT_OPTIMIZER = optax.inject_hyperparams(optax.adam)(learning_rate=1e-2)
+DEFAULT_LEARNING_RATE = 1e-2
 
 # Start points on (or within EDGE of) a box face are pulled inside: logit(0) is -inf.
 _EDGE = 1e-6
@@ -120,9 +133,9 @@ class RefineResult(NamedTuple):
 
 
 def _internal_box(space: SearchSpace):
-    lo = np.asarray(space.lower, dtype=float)
-    hi = np.asarray(space.upper, dtype=float)
+    """The box in search coordinates, host-side NumPy (constants of the compiled step)."""
     log = np.asarray(space.log, dtype=bool)
+    lo, hi = np.asarray(space.lower, dtype=float), np.asarray(space.upper, dtype=float)
     lo_z = np.where(log, np.log10(np.where(log, lo, 1.0)), lo)
     hi_z = np.where(log, np.log10(np.where(log, hi, 1.0)), hi)
     return lo_z, hi_z, log
@@ -131,8 +144,7 @@ def _internal_box(space: SearchSpace):
 def to_unconstrained(space: SearchSpace, x):
     """`y = logit(u)` (dim,) of gains `x` (dim,) inside the box (faces pulled in by 1e-6)."""
     lo_z, hi_z, log = _internal_box(space)
-    x = jnp.asarray(x)
-    z = jnp.where(log, jnp.log10(jnp.where(log, x, 1.0)), x)
+    z = to_internal(jnp.asarray(x), log)
     u = jnp.clip((z - lo_z) / (hi_z - lo_z), _EDGE, 1.0 - _EDGE)
     return jnp.log(u) - jnp.log1p(-u)
 
@@ -141,16 +153,15 @@ def from_unconstrained(space: SearchSpace, y):
     """Gains `x` (dim,) of an unconstrained `y` (dim,): always inside `[lower, upper]`."""
     lo_z, hi_z, log = _internal_box(space)
     y = jnp.asarray(y)
-    z = lo_z + (hi_z - lo_z) * jax.nn.sigmoid(y)
-    x = jnp.where(log, jnp.power(10.0, jnp.where(log, z, 0.0)), z)
-    return jnp.clip(x, np.asarray(space.lower), np.asarray(space.upper)).astype(y.dtype)
+    z = (lo_z + (hi_z - lo_z) * jax.nn.sigmoid(y)).astype(y.dtype)
+    return to_user(z, log, np.asarray(space.lower), np.asarray(space.upper)).astype(y.dtype)
 
 
-def reparametrize(cost: Callable, space: SearchSpace, base_gains) -> Callable:
-    """`y -> cost(to_gains(space, from_unconstrained(space, y), base_gains))` (for checks)."""
+def reparametrize(cost: Callable, space: SearchSpace, base_gains, data: tuple = ()) -> Callable:
+    """`y -> cost(to_gains(space, from_unconstrained(space, y), base_gains), *data)` (checks)."""
 
     def f(y):
-        return cost(to_gains(space, from_unconstrained(space, y), base_gains))
+        return cost(to_gains(space, from_unconstrained(space, y), base_gains), *data)
 
     return f
 
@@ -158,21 +169,21 @@ def reparametrize(cost: Callable, space: SearchSpace, base_gains) -> Callable:
 # --- the compiled pieces -----------------------------------------------------------------------
 
 
-def _loss(y, smooth_value, base, cost, space, smooth_gain):
+def _loss(y, smooth_value, base, data, cost, space, smooth_gain):
     gains = to_gains(space, from_unconstrained(space, y), base)
     if smooth_gain is not None:
         gains = gains._replace(**{smooth_gain: smooth_value})
-    return cost(gains)
+    return cost(gains, *data)
 
 
 @functools.partial(jax.jit, static_argnames=("cost", "space", "optimizer", "smooth_gain"))
-def _step(y, opt_state, smooth_value, base, *, cost, space, optimizer, smooth_gain):
+def _step(y, opt_state, smooth_value, base, data, *, cost, space, optimizer, smooth_gain):
     loss = functools.partial(_loss, cost=cost, space=space, smooth_gain=smooth_gain)
-    value, grad = jax.value_and_grad(loss)(y, smooth_value, base)
+    value, grad = jax.value_and_grad(loss)(y, smooth_value, base, data)
     if smooth_gain is None:
         true_value = value
     else:
-        true_value = _loss(y, smooth_value, base, cost, space, None)
+        true_value = _loss(y, smooth_value, base, data, cost, space, None)
     finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad))
     # A non-finite gradient (e.g. a diverged rollout, cost inf) must not poison the state.
     safe_grad = jnp.where(finite, grad, 0.0)
@@ -183,8 +194,8 @@ def _step(y, opt_state, smooth_value, base, *, cost, space, optimizer, smooth_ga
 
 
 @functools.partial(jax.jit, static_argnames=("cost", "space"))
-def _true_cost_x(x, base, *, cost, space):
-    return cost(to_gains(space, x, base))
+def _true_cost_x(x, base, data, *, cost, space):
+    return cost(to_gains(space, x, base), *data)
 
 
 class _RefineProgress(progress_lib.Progress):
@@ -202,7 +213,9 @@ def refine(
     gains0,
     space: SearchSpace,
     *,
+    data: tuple = (),
     optimizer: optax.GradientTransformation | None = None,
+    learning_rate: float | None = None,
     n_steps: int = 100,
     smoothing: Smoothing | None = None,
     progress: bool = False,
@@ -214,14 +227,19 @@ def refine(
     """Refine the tuned gains of `gains0` by gradient descent on `cost` inside the box.
 
     Args:
-      cost: `cost(gains) -> ()`, differentiable (`jf.make_cost(...)`, or a tuning objective's
-        `gains_cost`). It is a static argument of the compiled step: pass the same function
-        object to reuse the compilation.
+      cost: `cost(gains, *data) -> ()`, differentiable: a pure `jf.make_cost(ctrl, config)`
+        with `data=(plant, scenario)`, a tuning problem's `fitness.gains_cost` with
+        `data=(batch,)`, or a `BoundCost` (`jf.make_cost(plant, ctrl, scen)`, its data taken
+        from it). It is a static argument of the compiled step, the data are arguments: one
+        compilation serves every plant and scenario of the same shapes.
       gains0: start (e.g. the PSO optimum); its tuned gains must lie in the box; its untuned
         gains, and the true value of a smoothed gain, stay fixed.
       space: the search space (`jf.tuning.search_space`).
-      optimizer: any optax `GradientTransformation` (default `DEFAULT_OPTIMIZER`, Adam 1e-2),
-        acting on the unconstrained `y`.
+      data: extra arguments of `cost` (a tuple of pytrees).
+      optimizer: any optax `GradientTransformation` acting on the unconstrained `y`; default
+        `DEFAULT_OPTIMIZER`, Adam with its learning rate as data.
+      learning_rate: the default optimizer's learning rate (default 1e-2); not with
+        `optimizer`.
       n_steps: gradient steps (>= 1).
       smoothing: optional `Smoothing` schedule of one untuned gain (e.g. `phi`).
       progress: a progress line per step on stderr.
@@ -240,7 +258,20 @@ def refine(
       ValueError: bad `n_steps`, a start outside the box, a smoothed gain that is tuned or
         unknown, or a checkpoint from another run.
     """
+    if isinstance(cost, BoundCost):
+        if data:
+            raise ValueError("a BoundCost carries its data; pass data only with a pure cost")
+        cost, data = cost.cost, cost.data
+    if not isinstance(data, tuple):
+        raise ValueError(
+            f"data must be a tuple of cost's extra arguments, got {type(data).__name__}"
+        )
+    if optimizer is not None and learning_rate is not None:
+        raise ValueError("learning_rate sets the default optimizer's rate; not with optimizer")
+    learning_rate = DEFAULT_LEARNING_RATE if learning_rate is None else learning_rate
     optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
+    if not (isinstance(learning_rate, int | float) and 0 < learning_rate < float("inf")):
+        raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
     if not (isinstance(n_steps, int | np.integer) and n_steps >= 1):
         raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
     n_steps = int(n_steps)
@@ -274,7 +305,7 @@ def refine(
     dtype = jnp.result_type(float)
     base = as_float_gains(gains0)
     x0 = np.asarray(from_gains(space, base))
-    _check_inside(space, x0, "refine: start")
+    check_inside(space, x0, "refine: start")
     true_smooth = None if smooth_gain is None else float(np.asarray(getattr(base, smooth_gain)))
     static = dict(cost=cost, space=space, optimizer=optimizer, smooth_gain=smooth_gain)
 
@@ -286,9 +317,11 @@ def refine(
     t0 = time.perf_counter()
     y0 = to_unconstrained(space, jnp.asarray(x0, dtype))
     opt_state = optimizer.init(y0)
+    if optimizer is DEFAULT_OPTIMIZER:
+        opt_state.hyperparams["learning_rate"] = jnp.asarray(learning_rate, dtype)
     true_cost_x = functools.partial(_true_cost_x, cost=cost, space=space)
-    true_before = float(true_cost_x(jnp.asarray(x0, dtype), base))
-    _step.lower(y0, opt_state, schedule(0), base, **static).compile()
+    true_before = float(true_cost_x(jnp.asarray(x0, dtype), base, data))
+    _step.lower(y0, opt_state, schedule(0), base, data, **static).compile()
     compile_time_s = time.perf_counter() - t0
 
     hist = np.full((4, n_steps), np.nan)
@@ -303,6 +336,7 @@ def refine(
         "x0": x0.tolist(),
         "smoothing": None if smoothing is None else dict(smoothing._asdict()),
         "dtype": str(np.dtype(dtype)),
+        "learning_rate": learning_rate if optimizer is DEFAULT_OPTIMIZER else None,
     }
 
     def tree(step):
@@ -321,13 +355,7 @@ def refine(
         checkpoint_lib.save(checkpoint_path, tree(step), metadata={**meta, **extra})
 
     if resume and os.path.exists(checkpoint_path):
-        saved = checkpoint_lib.load_metadata(checkpoint_path)
-        bad = [k for k, v in meta.items() if saved.get(k) != v]
-        if bad:
-            raise ValueError(
-                f"refine checkpoint {os.fspath(checkpoint_path)!r} does not match this run "
-                f"(differs in {bad}); remove it to start over"
-            )
+        saved = driver.check_resume(checkpoint_path, meta, "refine")
         loaded, _ = checkpoint_lib.load(checkpoint_path, tree(0))
         y, opt_state, best_y = loaded["y"], loaded["opt_state"], loaded["best_y"]
         best_cost = float(loaded["best_cost"])
@@ -337,48 +365,57 @@ def refine(
         message = saved.get("stopped", "")  # a run stopped on a non-finite step stays stopped
 
     bar = _RefineProgress(total=n_steps, desc="refine", start=start) if progress else None
-    k = start
+    done = start  # steps completed; what a checkpoint records
+    last_info: dict = {}
+
+    def step(k: int) -> bool:
+        nonlocal y, opt_state, best_cost, best_y, best_step, message, done
+        s_val = schedule(k)
+        new_y, new_state, value, true_value, gnorm, finite = _step(
+            y, opt_state, s_val, base, data, **static
+        )
+        value, true_value, gnorm = float(value), float(true_value), float(gnorm)
+        hist[:, k] = (value, true_value, gnorm, float(s_val))
+        if true_value < best_cost:  # NaN compares False: never a best
+            best_cost, best_y, best_step = true_value, y, k
+        if not bool(finite):
+            message = (
+                f"stopped at step {k}: non-finite cost or gradient (cost {value:.6g}, "
+                f"|grad| {gnorm:.6g}); "
+            )
+            done = k + 1
+            return True
+        y, opt_state = new_y, new_state
+        done = k + 1
+        last_info.update(cost=value, true_cost=true_value, grad_norm=gnorm, best=best_cost)
+        return False
+
+    def report(k: int) -> None:
+        if bar is not None:
+            bar.update(k, best_cost, last_info["true_cost"])
+        if callback is not None:
+            callback(k, dict(last_info))
+
     t0 = time.perf_counter()
     try:
-        while k < n_steps and not message:
-            s_val = schedule(k)
-            new_y, new_state, value, true_value, gnorm, finite = _step(
-                y, opt_state, s_val, base, **static
-            )
-            value, true_value, gnorm = float(value), float(true_value), float(gnorm)
-            hist[:, k] = (value, true_value, gnorm, float(s_val))
-            if true_value < best_cost:  # NaN compares False: never a best
-                best_cost, best_y, best_step = true_value, y, k
-            if not bool(finite):
-                message = (
-                    f"stopped at step {k}: non-finite cost or gradient (cost {value:.6g}, "
-                    f"|grad| {gnorm:.6g}); "
-                )
-                k += 1
-                break
-            y, opt_state = new_y, new_state
-            k += 1
-            if bar is not None:
-                bar.update(k, best_cost, true_value)
-            if callback is not None:
-                callback(
-                    k,
-                    {"cost": value, "true_cost": true_value, "grad_norm": gnorm, "best": best_cost},
-                )
-            if checkpoint_every is not None and k % checkpoint_every == 0:
-                save(k)
+        driver.run_loop(
+            step,
+            start=start,
+            stop=n_steps,
+            save=None if checkpoint_path is None else lambda: save(done),
+            every=checkpoint_every,
+            report=report if (progress or callback is not None) else None,
+            should_stop=lambda: bool(message),
+        )
         if not message:
             # The last iterate has no step of its own: evaluate it too.
-            last = float(true_cost_x(from_unconstrained(space, y), base))
+            last = float(true_cost_x(from_unconstrained(space, y), base, data))
             if last < best_cost:
                 best_cost, best_y, best_step = last, y, n_steps
-    except KeyboardInterrupt:
-        if checkpoint_path is not None:
-            save(k)
-        raise
     finally:
         if bar is not None:
             bar.close()
+    k = done
     if checkpoint_path is not None:
         save(k)
     run_time_s = time.perf_counter() - t0
@@ -387,7 +424,7 @@ def refine(
     # numbers are comparable to the last bit, and fall back to the start if it is not better.
     if best_step >= 0:
         x_best = from_unconstrained(space, best_y)
-        after = float(true_cost_x(x_best, base))
+        after = float(true_cost_x(x_best, base, data))
         if not after < true_before:
             best_step = -1
     if best_step < 0:

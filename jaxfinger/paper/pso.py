@@ -1,9 +1,17 @@
-"""The paper's PSO tuning of NDO-NFTSM (Sec. 4, Figs. 5-6) on our plant, as data and figures."""
+"""The paper's PSO tuning of NDO-NFTSM (Sec. 4, Figs. 5-6) on our plant: data, figures, report.
+
+`pso_experiment` runs it and returns a JSON-ready dict (also what `jaxfinger tune` builds on);
+`run_pso` is the reproduction's step: `pso_for_reproduction` under a `Settings`, the dict
+read into a `PSOOutcome` (Figs. 5-6, claim 5, the PSO-tuned table rows), and a status in words.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -11,12 +19,11 @@ import numpy as np
 from .. import controllers as controllers_lib
 from ..dynamics import plants as plants_lib
 from ..dynamics.plants import Plant
-from ..optim.tuning import as_float_gains, to_gains, tune
+from ..io import provenance
+from ..optim.space import as_float_gains, to_gains
+from ..optim.tuning import tune
 from ..sim import rollout, scenarios
-
-# Paper Sec. 4 (Figs. 5-6): the PSO optimum of NDO-NFTSM and its fitness (eq. 38) on the
-# paper's plant. beta, k1 and K coincide with Table 1.
-PAPER_OPTIMUM = {"beta": 0.010, "k1": 15.0, "K": 40.205, "fitness": 3.988}
+from .specs import PAPER_OPTIMUM, Settings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +98,7 @@ def pso_experiment(
     def gains_dict(g):
         return {n: float(np.asarray(getattr(g, n))) for n in names}
 
-    pso_gains = to_gains(res.space, res.pso_result.best_position, res.objective.base_gains)
+    pso_gains = to_gains(res.space, res.pso_result.best_position, res.problem.base_gains)
     table = {}
     for label, g in (("table1", ctrl.default_gains), ("tuned", pso_gains), ("refined", res.gains)):
         traj = rollout.simulate(plant, ctrl, as_float_gains(g), scen, t_final=cfg.t_final)
@@ -153,3 +160,65 @@ def plot_pso_experiment(result: dict, directory: str | os.PathLike) -> list[str]
         result["names"], hist["best_position"], p6, reference=result.get("paper_optimum")
     )
     return [p5, p6]
+
+
+# --- the reproduction's PSO step ----------------------------------------------------------------
+
+
+class PSOOutcome(NamedTuple):
+    """What the PSO experiment hands back to the report (Figs. 5-6, claim 5)."""
+
+    best_gains: dict[str, float]
+    best_fitness: float
+    best_fitness_history: np.ndarray  # (n_iterations,)
+    mean_fitness_history: np.ndarray  # (n_iterations,)
+    position_history: np.ndarray  # (n_iterations, n_params) best position per iteration
+    names: tuple[str, ...]  # parameter names, the columns of position_history
+    description: str  # settings in words (swarm, iterations, objective, seed)
+    provenance: dict[str, Any]
+    table1_fitness: float = math.nan  # the same objective at the Table 1 gains
+
+
+def pso_outcome(result: Mapping[str, Any]) -> PSOOutcome:
+    """A `PSOOutcome` from the JSON-ready dict of `pso_experiment`."""
+    hist = result["history"]
+    st = result.get("settings", {})
+    words = ", ".join(
+        f"{k} {st[k]}" for k in ("n_particles", "n_iterations", "t_final", "objective") if k in st
+    )
+    return PSOOutcome(
+        best_gains={k: float(v) for k, v in result["best_gains"].items()},
+        best_fitness=float(np.asarray(hist["best_fitness"], dtype=float)[-1]),
+        best_fitness_history=np.asarray(hist["best_fitness"], dtype=float),
+        mean_fitness_history=np.asarray(hist["mean_fitness"], dtype=float),
+        position_history=np.asarray(hist["best_position"], dtype=float),
+        names=tuple(result["names"]),
+        description=f"NDO-NFTSM, Table 3 scenario; {words}" if words else "NDO-NFTSM",
+        provenance=provenance.to_jsonable(dict(result)),
+        table1_fitness=float(result.get("cost_table1", math.nan)),
+    )
+
+
+def pso_for_reproduction(plant: Plant, s: Settings) -> PSOOutcome:
+    """Paper Figs. 5-6: PSO tuning of NDO-NFTSM's (beta, k1, K) under a reproduction's settings.
+
+    PSO only (the paper's method): `refine_steps=0`, so the reproduction's wall time stays
+    bounded; `jaxfinger tune` runs the refinement.
+    """
+    result = pso_experiment(plant, quick=s.quick, seed=s.seed, refine_steps=0)
+    return pso_outcome(result)
+
+
+def run_pso(plant: Plant, s: Settings, enabled: bool) -> tuple[PSOOutcome | None, str]:
+    """`pso_for_reproduction` if `enabled`, and its status in words ("run (...)"/"not run (why)").
+
+    A failure is reported in the status rather than raised, so the report still comes out.
+    """
+    if not enabled:
+        return None, "not run (skipped: --quick without --pso, or --no-pso)"
+    try:
+        outcome = pso_for_reproduction(plant, s)
+    except Exception as err:  # a failing optional step must not sink the whole report
+        return None, f"not run (pso_experiment failed: {type(err).__name__}: {err})"
+    n = outcome.best_fitness_history.size
+    return outcome, f"run ({n} iterations, {outcome.description})"

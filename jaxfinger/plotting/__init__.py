@@ -1,19 +1,10 @@
-"""Figures (matplotlib only, no computation): trajectories, and tuning histories.
+"""Figures (matplotlib only, no computation): the house style, trajectories, tuning histories.
 
-Importing this package imports matplotlib (with the Agg backend when no display is set); the rest
-of jaxfinger never does.
+Importing this package imports matplotlib; the rest of jaxfinger never does.
 """
 
-from .trajectories import (
-    controller_color,
-    disturbance_figure,
-    pso_fitness_figure,
-    pso_parameters_figure,
-    save_figure,
-    torque_figure,
-    tracking_figure,
-    trajectory_figure,
-)
+from .style import CONTROLLER_COLORS, DPI, controller_color, save_figure
+from .trajectories import disturbance_figure, torque_figure, tracking_figure, trajectory_figure
 from .tuning import (
     fitness_figure,
     parameters_figure,
@@ -24,6 +15,8 @@ from .tuning import (
 )
 
 __all__ = [
+    "CONTROLLER_COLORS",
+    "DPI",
     "controller_color",
     "disturbance_figure",
     "fitness_figure",
@@ -31,8 +24,6 @@ __all__ = [
     "plot_fitness",
     "plot_parameters",
     "plot_refinement",
-    "pso_fitness_figure",
-    "pso_parameters_figure",
     "refinement_figure",
     "save_figure",
     "torque_figure",

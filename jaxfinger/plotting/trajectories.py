@@ -1,70 +1,29 @@
 """Publication-quality figures of trajectories (matplotlib only; no computation here).
 
-Every function returns a `matplotlib.figure.Figure` built without `pyplot`, so nothing is
-registered with a global figure manager (no leaks in long runs, no GUI backend needed); a
-notebook displays the returned figure, `save_figure` writes it atomically as a 200 dpi PNG.
-Controllers keep one colour everywhere (`CONTROLLER_COLORS`); axes carry SI units.
+Every function returns a `matplotlib.figure.Figure` in the house style (`style`); a notebook
+displays it, `style.save_figure` writes it atomically as a 200 dpi PNG. Controllers keep one
+colour everywhere (`style.CONTROLLER_COLORS`); axes carry SI units.
 
 Whatever needs computing (metrics, smoothed signals, chattering indices) is computed by the
-caller (`jaxfinger.experiments`) and passed in.
+caller (e.g. `jaxfinger.paper.report`) and passed in.
 """
 
 from __future__ import annotations
 
-import functools
-import os
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..io import files
 from ..sim.rollout import Trajectory
+from .style import REFERENCE_STYLE, controller_color, new_figure, styled
 
 __all__ = [
-    "CONTROLLER_COLORS",
-    "DPI",
-    "controller_color",
     "disturbance_figure",
-    "pso_fitness_figure",
-    "pso_parameters_figure",
-    "save_figure",
     "torque_figure",
     "tracking_figure",
     "trajectory_figure",
 ]
-
-DPI = 200
-# One colour per controller (matplotlib's tab10, colour-blind safe ordering); variants are a
-# darker shade of their base controller.
-CONTROLLER_COLORS = {
-    "ndo_nftsm": "#d62728",
-    "ndo_nftsm_tanh": "#8c1515",
-    "ndo_erlsmc": "#1f77b4",
-    "na_smc": "#2ca02c",
-    "na_smc_multiply": "#165016",
-    "ndo_pid": "#9467bd",
-}
-REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
-_FALLBACK = ("#ff7f0e", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
-_RC = {
-    "font.size": 9,
-    "axes.titlesize": 10,
-    "axes.labelsize": 9,
-    "legend.fontsize": 8,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
-    "axes.grid": True,
-    "grid.alpha": 0.3,
-}
-
-
-def controller_color(name: str) -> str:
-    """The colour of a controller by registry name (`"ndo_nftsm"`) or label (`"NDO-NFTSM"`)."""
-    key = name.lower().replace("-", "_").replace(" ", "_")
-    if key in CONTROLLER_COLORS:
-        return CONTROLLER_COLORS[key]
-    return _FALLBACK[sum(map(ord, key)) % len(_FALLBACK)]
 
 
 def _colors(labels: Sequence[str], colors: Mapping[str, str] | None) -> dict[str, str]:
@@ -72,36 +31,11 @@ def _colors(labels: Sequence[str], colors: Mapping[str, str] | None) -> dict[str
     return {lab: colors.get(lab, controller_color(lab)) for lab in labels}
 
 
-def _styled(fn):
-    """Build the figure under the house rc settings (read when artists are created)."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        import matplotlib as mpl
-
-        with mpl.rc_context(_RC):
-            return fn(*args, **kwargs)
-
-    return wrapper
-
-
-def _new_figure(width: float, height: float) -> Figure:
-    return Figure(figsize=(width, height), layout="constrained")
-
-
 def _joint_suffix(traj: Trajectory, joint: int) -> str:
     return "" if np.shape(traj.q)[-1] == 1 else f"_{joint + 1}"
 
 
-def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> str:
-    """Write `fig` to `path` (PNG unless the suffix says otherwise) atomically, `dpi` dpi."""
-    path = os.fspath(path)
-    with files.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format=os.path.splitext(path)[1][1:] or "png")
-    return path
-
-
-@_styled
+@styled
 def tracking_figure(
     trajectories: Mapping[str, Trajectory],
     *,
@@ -125,7 +59,7 @@ def tracking_figure(
     col = _colors(labels, colors)
     first = trajectories[labels[0]]
     sub = _joint_suffix(first, joint)
-    fig = _new_figure(8.0, 5.6)
+    fig = new_figure(8.0, 5.6)
     ax, ax_e = fig.subplots(2, 1, sharex=True, height_ratios=(2.0, 1.2))
     ax.plot(first.t, first.q_ref[:, joint], label=f"reference $q_r{sub}$", **REFERENCE_STYLE)
     for lab in labels:
@@ -160,7 +94,7 @@ def tracking_figure(
     return fig
 
 
-@_styled
+@styled
 def disturbance_figure(
     traj: Trajectory,
     *,
@@ -186,7 +120,7 @@ def disturbance_figure(
     """
     color = color or controller_color(label)
     sub = _joint_suffix(traj, joint)
-    fig = _new_figure(8.0, 6.6)
+    fig = new_figure(8.0, 6.6)
     ax_q, ax_e, ax_d = fig.subplots(3, 1, sharex=True, height_ratios=(1.3, 1.0, 1.5))
     ax_q.plot(traj.t, traj.q_ref[:, joint], label=f"reference $q_r{sub}$", **REFERENCE_STYLE)
     ax_q.plot(traj.t, traj.q[:, joint], color=color, linewidth=1.1, label=label)
@@ -232,7 +166,7 @@ def disturbance_figure(
     return fig
 
 
-@_styled
+@styled
 def torque_figure(
     trajectories: Mapping[str, Trajectory],
     *,
@@ -255,7 +189,7 @@ def torque_figure(
     labels = list(trajectories)
     col = _colors(labels, colors)
     suffix = dict(legend_suffix or {})
-    fig = _new_figure(7.0, 1.5 + 1.35 * len(labels))
+    fig = new_figure(7.0, 1.5 + 1.35 * len(labels))
     axes = np.atleast_1d(fig.subplots(len(labels), 1, sharex=True, sharey=True))
     sub = _joint_suffix(trajectories[labels[0]], joint)
     for ax, lab in zip(axes, labels, strict=True):
@@ -275,12 +209,12 @@ def torque_figure(
     return fig
 
 
-@_styled
+@styled
 def trajectory_figure(traj: Trajectory, *, title: str = "", label: str = "", color=None) -> Figure:
     """Overview of one rollout (the `jaxfinger simulate --plot` figure): q, e, tau, d."""
     color = color or controller_color(label or "x")
     n = np.shape(traj.q)[-1]
-    fig = _new_figure(7.0, 7.0)
+    fig = new_figure(7.0, 7.0)
     ax_q, ax_e, ax_t, ax_d = fig.subplots(4, 1, sharex=True)
     for j in range(n):
         sub = "" if n == 1 else f"_{j + 1}"
@@ -299,67 +233,4 @@ def trajectory_figure(traj: Trajectory, *, title: str = "", label: str = "", col
     ax_d.set_xlim(float(traj.t[0]), float(traj.t[-1]))
     if title:
         ax_q.set_title(title)
-    return fig
-
-
-@_styled
-def pso_fitness_figure(
-    best: np.ndarray, mean: np.ndarray | None = None, *, title: str = "", ylabel: str = "fitness"
-) -> Figure:
-    """Paper Fig. 5: best (and mean) fitness per PSO iteration (log scale when positive)."""
-    best = np.asarray(best, dtype=float)
-    it = np.arange(1, best.size + 1)
-    fig = _new_figure(6.0, 3.6)
-    ax = fig.subplots()
-    ax.plot(it, best, color="#d62728", marker="o", markersize=3, label="best")
-    if mean is not None:
-        ax.plot(it, np.asarray(mean, dtype=float), color="0.5", linewidth=1.0, label="swarm mean")
-    finite = np.isfinite(best)
-    if np.all(best[finite] > 0):
-        ax.set_yscale("log")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel(ylabel)
-    ax.legend()
-    if title:
-        ax.set_title(title)
-    return fig
-
-
-@_styled
-def pso_parameters_figure(
-    positions: np.ndarray,
-    names: Sequence[str],
-    *,
-    title: str = "",
-    labels: Mapping[str, str] | None = None,
-    reference: Mapping[str, float] | None = None,
-    reference_label: str = "paper's optimum",
-) -> Figure:
-    """Paper Fig. 6: the best parameters per PSO iteration, one panel per parameter.
-
-    Args:
-      positions: (n_iterations, n_params) best position per iteration.
-      names: parameter names (columns of `positions`).
-      title: figure title.
-      labels: name -> axis label with units (default: the name).
-      reference: name -> value drawn as a dashed line (e.g. the paper's optimum).
-      reference_label: legend text of the reference lines.
-    """
-    positions = np.asarray(positions, dtype=float)
-    labels = dict(labels or {})
-    reference = dict(reference or {})
-    it = np.arange(1, positions.shape[0] + 1)
-    fig = _new_figure(6.0, 1.2 + 1.3 * len(names))
-    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
-    for i, (ax, name) in enumerate(zip(axes, names, strict=True)):
-        ax.plot(it, positions[:, i], color=_FALLBACK[i % len(_FALLBACK)], marker=".", label="best")
-        if name in reference:
-            ax.axhline(
-                reference[name], color="0.3", linestyle="--", linewidth=1.0, label=reference_label
-            )
-            ax.legend(loc="best", fontsize=7)
-        ax.set_ylabel(labels.get(name, name))
-    axes[-1].set_xlabel("iteration")
-    if title:
-        axes[0].set_title(title)
     return fig

@@ -1,7 +1,7 @@
 """Figures of a tuning run (matplotlib only, no computation): paper Figs. 5-6, refinement.
 
-Uses `matplotlib.figure.Figure` directly (no pyplot, so no global backend or figure state) and
-writes every file atomically (`jaxfinger.io.files.atomic_path`).
+House style and atomic writes as every figure (`style`); the `plot_*` helpers build a figure
+and write it with `style.save_figure`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..io.files import atomic_path
+from .style import FALLBACK_COLORS, new_figure, save_figure, styled
 
 __all__ = [
     "fitness_figure",
@@ -24,97 +24,106 @@ __all__ = [
 ]
 
 
-def _save(fig: Figure, path: str | os.PathLike) -> str:
-    path = os.fspath(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120)
-    return path
-
-
-def _log_if_wide(ax, values) -> None:
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v) & (v > 0)]
-    if v.size and v.max() / v.min() > 20.0:
-        ax.set_yscale("log")
-
-
-def plot_fitness(best, mean, path, **kwargs) -> str:
+def plot_fitness(best, mean, path: str | os.PathLike, **kwargs) -> str:
     """Write `fitness_figure(best, mean, **kwargs)` to `path`; returns the path."""
-    return _save(fitness_figure(best, mean, **kwargs), path)
+    return save_figure(fitness_figure(best, mean, **kwargs), path)
 
 
-def fitness_figure(best, mean, *, title: str = "PSO fitness (paper Fig. 5)") -> Figure:
-    """Best (and mean) swarm fitness per iteration.
+@styled
+def fitness_figure(
+    best,
+    mean=None,
+    *,
+    title: str = "PSO fitness (paper Fig. 5)",
+    ylabel: str = "fitness J (eq. 38)",
+) -> Figure:
+    """Paper Fig. 5: best (and mean) swarm fitness per iteration (log scale when positive).
 
     Args:
       best: (n_iterations,) global best fitness after each iteration.
-      mean: (n_iterations,) mean finite fitness of the swarm at each iteration (NaN: none).
+      mean: optional (n_iterations,) mean finite fitness of the swarm (NaN: none finite).
       title: axes title.
+      ylabel: y-axis label (the objective).
 
     Returns:
       The figure.
     """
     best = np.asarray(best, dtype=float)
-    mean = np.asarray(mean, dtype=float)
-    it = np.arange(1, best.shape[0] + 1)
-    fig = Figure(figsize=(6.0, 3.8), layout="constrained")
-    ax = fig.add_subplot()
-    ax.plot(it, best, "o-", ms=3, label="best so far")
-    ax.plot(it, mean, "--", color="0.5", label="swarm mean")
-    _log_if_wide(ax, np.concatenate([best, mean]))
+    it = np.arange(1, best.size + 1)
+    fig = new_figure(6.0, 3.6)
+    ax = fig.subplots()
+    ax.plot(it, best, color="#d62728", marker="o", markersize=3, label="best")
+    if mean is not None:
+        ax.plot(it, np.asarray(mean, dtype=float), color="0.5", linewidth=1.0, label="swarm mean")
+    finite = np.isfinite(best)
+    if np.all(best[finite] > 0):
+        ax.set_yscale("log")
     ax.set_xlabel("iteration")
-    ax.set_ylabel("fitness J (eq. 38)")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
+    ax.set_ylabel(ylabel)
     ax.legend()
+    if title:
+        ax.set_title(title)
     return fig
 
 
-def plot_parameters(names, best_position, path, **kwargs) -> str:
+def plot_parameters(names, best_position, path: str | os.PathLike, **kwargs) -> str:
     """Write `parameters_figure(names, best_position, **kwargs)` to `path`; returns the path."""
-    return _save(parameters_figure(names, best_position, **kwargs), path)
+    return save_figure(parameters_figure(names, best_position, **kwargs), path)
 
 
+@styled
 def parameters_figure(
     names: Sequence[str],
     best_position,
     *,
     reference: Mapping[str, float] | None = None,
     title: str = "PSO parameter convergence (paper Fig. 6)",
-) -> str:
-    """Best position per iteration, one panel per tuned gain.
+    labels: Mapping[str, str] | None = None,
+    reference_label: str = "paper's optimum",
+) -> Figure:
+    """Paper Fig. 6: the best position per iteration, one panel per tuned gain.
 
     Args:
       names: (dim,) gain names.
       best_position: (n_iterations, dim) best position after each iteration.
-      reference: optional `{name: value}` drawn as dashed lines (e.g. the paper's optimum).
-      title: figure title.
+      reference: optional `{name: value}` drawn as dashed lines (e.g. the paper's optimum);
+        names not in `names` are ignored.
+      title: title over the first panel.
+      labels: name -> axis label with units (default: the name).
+      reference_label: legend text of the reference lines.
 
     Returns:
       The figure.
     """
     pos = np.asarray(best_position, dtype=float).reshape(-1, len(names))
+    labels = dict(labels or {})
+    reference = dict(reference or {})
     it = np.arange(1, pos.shape[0] + 1)
-    fig = Figure(figsize=(3.2 * len(names), 3.4), layout="constrained")
-    for i, name in enumerate(names):
-        ax = fig.add_subplot(1, len(names), i + 1)
-        ax.plot(it, pos[:, i], "o-", ms=3, label="PSO best")
-        if reference is not None and name in reference:
-            ax.axhline(reference[name], ls="--", color="C3", label=f"paper {reference[name]:g}")
-        _log_if_wide(ax, pos[:, i])
-        ax.set_xlabel("iteration")
-        ax.set_title(name)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize="small")
-    fig.suptitle(title)
+    fig = new_figure(6.0, 1.2 + 1.3 * len(names))
+    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
+    for i, (ax, name) in enumerate(zip(axes, names, strict=True)):
+        color = FALLBACK_COLORS[i % len(FALLBACK_COLORS)]
+        ax.plot(it, pos[:, i], color=color, marker=".", label="best")
+        if name in reference:
+            ax.axhline(
+                reference[name], color="0.3", linestyle="--", linewidth=1.0, label=reference_label
+            )
+            ax.legend(loc="best", fontsize=7)
+        ax.set_ylabel(labels.get(name, name))
+    axes[-1].set_xlabel("iteration")
+    if title:
+        axes[0].set_title(title)
     return fig
 
 
 def plot_refinement(history, true_cost_before, true_cost_after, path, **kwargs) -> str:
     """Write `refinement_figure(...)` to `path`; returns the path."""
-    return _save(refinement_figure(history, true_cost_before, true_cost_after, **kwargs), path)
+    return save_figure(
+        refinement_figure(history, true_cost_before, true_cost_after, **kwargs), path
+    )
 
 
+@styled
 def refinement_figure(
     history,
     true_cost_before: float,
@@ -123,7 +132,7 @@ def refinement_figure(
     t=None,
     error_before=None,
     error_after=None,
-) -> str:
+) -> Figure:
     """Before/after gradient refinement: cost per step, and optionally the tracking errors.
 
     Args:
@@ -138,7 +147,7 @@ def refinement_figure(
       The figure.
     """
     with_traces = t is not None and error_before is not None and error_after is not None
-    fig = Figure(figsize=(11.0 if with_traces else 6.0, 3.8), layout="constrained")
+    fig = new_figure(11.0 if with_traces else 6.0, 3.8)
     ax = fig.add_subplot(1, 2 if with_traces else 1, 1)
     steps = np.arange(np.asarray(history.true_cost).shape[0])
     smoothed = np.asarray(history.smoothing, dtype=float)

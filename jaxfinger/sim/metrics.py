@@ -8,16 +8,39 @@ python-control's `step_info` where one exists (2 % settling band, overshoot in p
 
 from __future__ import annotations
 
+import math
+
+import jax
 import jax.numpy as jnp
 
-from .rollout import Trajectory
+from .trajectory import Trajectory
+
+
+def check_window(t_start, t_end) -> None:
+    """Raise ValueError for an empty or non-finite window `[t_start, t_end]` (s)."""
+    if isinstance(t_start, jax.core.Tracer) or isinstance(t_end, jax.core.Tracer):
+        return
+    if not math.isfinite(float(t_start)):
+        raise ValueError(f"window start t_start must be finite, got {t_start!r}")
+    if t_end is not None and not float(t_end) > float(t_start):
+        raise ValueError(f"window end t_end={t_end!r} must be > t_start={t_start!r} (empty window)")
+
+
+def window_mask(t, t_start=0.0, t_end=None):
+    """Boolean mask of the instants `t` in the window `[t_start, t_end]` (s, inclusive).
+
+    `t_end=None` is the end of the run; the 1e-12 s slack keeps the end points of a window that
+    falls on the grid `k dt` inside it despite rounding.
+    """
+    check_window(t_start, t_end)
+    mask = t >= t_start - 1e-12
+    if t_end is not None:
+        mask = mask & (t <= t_end + 1e-12)
+    return mask
 
 
 def _mask(traj: Trajectory, t_start, t_end):
-    mask = traj.t >= t_start - 1e-12
-    if t_end is not None:
-        mask = mask & (traj.t <= t_end + 1e-12)
-    return mask[:, None]
+    return window_mask(traj.t, t_start, t_end)[:, None]
 
 
 def _mean(x, mask):

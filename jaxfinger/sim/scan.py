@@ -1,0 +1,159 @@
+"""The closed loop as a scan body: controller at a fixed period, plant integrated in substeps.
+
+Per control step `k` (time `t_k = k dt`): measure `(q, q')`, compute the saturated torque,
+hold it over the period, and integrate the plant over `substeps` substeps of `h = dt/substeps`
+with the disturbance evaluated at the start of each substep and held over it. The rollout
+(`jaxfinger.sim.rollout`) and the cost path (`jaxfinger.sim.cost`) both scan this body.
+
+A rollout that blows up (non-finite state, `|q| > 100 rad`, `|q'| > 1e4 rad/s`) is flagged: the
+state is frozen at its last finite value, `diverged` is set and `t_diverged` records when.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..controllers.base import Controller, Nominal, Observation
+from ..dynamics import integrators, plants
+from ..dynamics.plants import Plant, PlantState
+from . import scenarios
+from .config import SimConfig
+from .scenarios import Scenario
+
+__all__ = ["Carry", "StepRecord", "as_dtype", "cast_inputs", "closed_loop"]
+
+Q_LIMIT = 100.0  # rad: a finger past this has left any physical regime
+QD_LIMIT = 1e4  # rad/s
+
+
+class Carry(NamedTuple):
+    """The scan carry: plant and controller state, divergence flag and time."""
+
+    plant_state: PlantState
+    ctrl_state: object
+    diverged: jax.Array
+    t_diverged: jax.Array
+
+
+class StepRecord(NamedTuple):
+    """What one control step records (values at `t_k`; `tau_d` per substep)."""
+
+    t: jax.Array
+    state: PlantState
+    tau: jax.Array
+    ref: tuple
+    tau_d: jax.Array
+    d: jax.Array
+    d_hat: jax.Array
+    s: jax.Array
+
+
+def _broadcast(x, n, dtype):
+    return jnp.broadcast_to(jnp.asarray(x, dtype), (n,))
+
+
+def closed_loop(plant: Plant, controller: Controller, gains, scen: Scenario, cfg: SimConfig):
+    """The initial carry, the scan body `body(carry, k) -> (carry, StepRecord)` and the dtype.
+
+    Args:
+      plant: the true plant (its `jbar` and torque limit are also the controller's nominal
+        model); `scen.inertia_scale` scales its inertia.
+      controller: the control law (static).
+      gains: its gains pytree (traced).
+      scen: the scenario (traced).
+      cfg: a resolved `SimConfig` (static).
+    """
+    n = plants.n_joints(plant)
+    dtype = jnp.result_type(plant.jbar)
+    # The plant's dtype rules: gains and scenario numbers of another precision (e.g. float64
+    # positions from a PSO under x64 with a float32 plant) are cast, so the scan carry is typed.
+    gains, scen = cast_inputs(gains, scen, dtype)
+    true_plant = plants.scale_inertia(plant, scen.inertia_scale)
+    nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, dtype))
+    ref = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.reference)
+    dist = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.disturbance)
+    key = jax.random.PRNGKey(0) if scen.key is None else scen.key
+    noise = scenarios.noise_samples(dist, key, cfg.n_steps, n, dtype)
+    h = cfg.dt / cfg.substeps
+    step_fn = integrators.get(cfg.integrator)
+
+    q_r0, qd_r0, qdd_r0 = scenarios.reference_at(ref, jnp.zeros((), dtype))
+    q0 = q_r0 - _broadcast(scen.initial_error, n, dtype)
+    qd0 = qd_r0 - _broadcast(scen.initial_velocity_error, n, dtype)
+    ps0 = plants.rest_state(true_plant, q0, qd0, cfg.rigid)
+    obs0 = Observation(jnp.zeros((), dtype), ps0.q, ps0.qd, q_r0, qd_r0, qdd_r0)
+    carry0 = Carry(
+        ps0,
+        controller.init(gains, nominal, obs0),
+        jnp.asarray(False),
+        jnp.asarray(jnp.inf, dtype),
+    )
+
+    def integrate(ps: PlantState, tau, tau_d):
+        if cfg.rigid:
+
+            def accel_rigid(x, v):
+                st = PlantState(x[0], v[0], x[0], v[0])
+                return plants.acceleration(true_plant, st, tau, tau_d, True)[:1]
+
+            (q,), (qd,) = step_fn(accel_rigid, (ps.q,), (ps.qd,), h)
+            return PlantState(q, qd, q, qd)
+
+        def accel(x, v):
+            st = PlantState(x[0], v[0], x[1], v[1])
+            return plants.acceleration(true_plant, st, tau, tau_d, False)
+
+        (q, th), (qd, thd) = step_fn(accel, (ps.q, ps.theta), (ps.qd, ps.thetad), h)
+        return PlantState(q, qd, th, thd)
+
+    def body(carry: Carry, k):
+        t = k * nominal.dt
+        q_r, qd_r, qdd_r = scenarios.reference_at(ref, t)
+        ps = carry.plant_state
+        out, ctrl_state = controller.step(
+            gains, nominal, carry.ctrl_state, Observation(t, ps.q, ps.qd, q_r, qd_r, qdd_r)
+        )
+        tau = jnp.clip(out.tau, -true_plant.torque_limit, true_plant.torque_limit)
+        noise_k = scenarios.held_noise(dist, noise, k, nominal.dt)
+
+        def substep(state, j):
+            tau_d = scenarios.deterministic_disturbance_at(dist, t + j * h) + noise_k
+            return integrate(state, tau, tau_d), tau_d
+
+        new_ps, tau_d = jax.lax.scan(substep, ps, jnp.arange(cfg.substeps, dtype=dtype))
+        qdd0, _ = plants.acceleration(true_plant, ps, tau, tau_d[0], cfg.rigid)
+        d = tau - nominal.jbar * qdd0
+
+        finite = jnp.all(
+            jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(new_ps)])
+        )
+        bad = (
+            ~finite | jnp.any(jnp.abs(new_ps.q) > Q_LIMIT) | jnp.any(jnp.abs(new_ps.qd) > QD_LIMIT)
+        )
+        diverged = carry.diverged | bad
+        t_div = jnp.where(bad & ~carry.diverged, t + nominal.dt, carry.t_diverged)
+        keep = lambda new, old: jnp.where(diverged, old, new)  # noqa: E731
+        new_carry = Carry(
+            jax.tree_util.tree_map(keep, new_ps, ps),
+            jax.tree_util.tree_map(keep, ctrl_state, carry.ctrl_state),
+            diverged,
+            t_div,
+        )
+        record = StepRecord(t, ps, tau, (q_r, qd_r, qdd_r), tau_d, d, out.d_hat, out.s)
+        return new_carry, record
+
+    return carry0, body, dtype
+
+
+def cast_inputs(gains, scen: Scenario, dtype):
+    """Gains and every scenario number as strongly typed `dtype` arrays; the key stays uint32."""
+    data = {k: v for k, v in scen._asdict().items() if k != "key"}
+    return as_dtype(gains, dtype), scen._replace(**as_dtype(data, dtype))
+
+
+def as_dtype(tree, dtype):
+    """Every leaf as a (strongly typed) array of `dtype`; `None` leaves stay `None`."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), tree)
