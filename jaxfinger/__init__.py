@@ -51,6 +51,10 @@ _LAZY = {
     "provenance": ("jaxfinger.io.provenance", None),
     "plotting": ("jaxfinger.plotting", None),
     "paper": ("jaxfinger.paper", None),
+    "optim": ("jaxfinger.optim", None),
+    "scale": ("jaxfinger.scale", None),
+    "io": ("jaxfinger.io", None),
+    "cli": ("jaxfinger.cli", None),
 }
 
 

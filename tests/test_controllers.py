@@ -1,9 +1,9 @@
 """The four control laws against hand computations of their documented equations (float64).
 
 Each `step` is compared, at random states, gains and references, with a NumPy transcription of
-the equations in the controller's module docstring and PAPER_NOTES.md sec. 1 (`e = q_r - q`,
-`sig(x)^a = |x|^a sign(x)`, lumped model `Jbar q'' + d = tau`), observer update, saturation
-and RBF network included.
+the equations in the controller's module docstring and docs/paper_corrections.md sec. 1
+(`e = q_r - q`, `sig(x)^a = |x|^a sign(x)`, lumped model `Jbar q'' + d = tau`), observer update,
+saturation and RBF network included.
 """
 
 import math

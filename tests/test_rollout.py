@@ -421,6 +421,7 @@ def test_bad_gains_and_objective_are_rejected():
 
 
 @pytest.mark.parametrize("kind", jf.sim.objective.KINDS)
+@pytest.mark.slow
 def test_every_objective_equals_its_trajectory_metric(kind):
     """The cost path's accumulated integrals give the stored trajectory's metric, any window."""
     plant, ctrl = jf.plants.finger(), jf.controllers.get("ndo_erlsmc")
@@ -470,6 +471,7 @@ def test_objective_rejects_bad_settings_with_the_name(kwargs, match):
         jf.Objective(**kwargs)
 
 
+@pytest.mark.slow
 def test_pure_cost_is_one_program_for_every_plant_and_scenario():
     """`make_cost(controller, config)` is cached; plant and scenario are data (no retrace)."""
     ctrl = jf.controllers.get("ndo_pid")

@@ -1,6 +1,6 @@
 """NDO-NFTSM: nonsingular fast terminal sliding mode control with disturbance observer.
 
-Corrected laws (PAPER_NOTES.md sec. 1; paper eqs. 16-21), per joint, `e = q_r - q`:
+Corrected laws (docs/paper_corrections.md sec. 1; paper eqs. 16-21), per joint, `e = q_r - q`:
 
     s    = e + beta sig(e')^gamma,                    1 < gamma < 2             (16)
     u_eq = Jbar (q_r'' + sig(e')^(2-gamma) / (beta gamma)) + d_hat              (18, corrected)
@@ -14,7 +14,7 @@ Corrected laws (PAPER_NOTES.md sec. 1; paper eqs. 16-21), per joint, `e = q_r - 
 `surface="tanh"` is the paper's literal eq. (16), `s = e + beta |e'|^gamma tanh(e')`, with the
 equivalent control the paper derives (eqs. 17-18, i.e. the one of the `sig` surface): `s' = 0`
 is then not exactly enforced on that surface, and an exact one would contain `|e'|^(1-gamma)`,
-unbounded at `e' = 0` (PAPER_NOTES.md sec. 1).
+unbounded at `e' = 0` (docs/paper_corrections.md sec. 1).
 """
 
 from __future__ import annotations

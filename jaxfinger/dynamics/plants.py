@@ -260,11 +260,12 @@ def check(plant: Plant) -> Plant:
 
 
 # ---------------------------------------------------------------------------------------------
-# Presets. Sources: PAPER_NOTES.md sec. 2 (Shadow Hand models in MuJoCo Menagerie and OpenAI
-# Gym), Liu Jinkun, "Sliding Mode Control Design and MATLAB Simulation", 4th ed. (NDO example).
+# Presets. Sources: docs/paper_corrections.md sec. 2 (Shadow Hand models in MuJoCo Menagerie and
+# OpenAI Gym), Liu Jinkun, "Sliding Mode Control Design and MATLAB Simulation", 4th ed. (NDO
+# example).
 
 # Shadow Hand link masses (kg) and lengths (m), proximal -> distal. The distal length 0.026 m is
-# the Shadow Hand's distal phalanx (ASSUMPTION: PAPER_NOTES gives its mass only).
+# the Shadow Hand's distal phalanx (ASSUMPTION: docs/paper_corrections.md gives its mass only).
 _SHADOW_MASS = (0.030, 0.017, 0.013)
 _SHADOW_LENGTH = (0.045, 0.025, 0.026)
 _MOTOR_INERTIA = 2e-4  # kg m^2, Menagerie armature
@@ -307,8 +308,8 @@ def finger3() -> Plant:
 
     Links are uniform rods (ASSUMPTION): centre of mass at mid-length, `I = m l^2 / 12`.
     Tendon stiffness and damping scale with the squared moment arm (`Ks = n k_t r^2`), 5 N m/rad
-    and 0.01 N m s/rad at the MCP (ASSUMPTIONS, PAPER_NOTES sec. 2). The extended-finger MCP
-    inertia is 1.68e-4 kg m^2 (notes: about 1.8e-4).
+    and 0.01 N m s/rad at the MCP (ASSUMPTIONS, docs/paper_corrections.md sec. 2). The
+    extended-finger MCP inertia is 1.68e-4 kg m^2 (notes: about 1.8e-4).
     """
     mass = np.asarray(_SHADOW_MASS)
     length = np.asarray(_SHADOW_LENGTH)

@@ -604,8 +604,10 @@ def minimize(
     """Minimises ``f`` over the box ``[lower, upper]`` with PSO.
 
     Each iteration (evaluate the swarm, then :func:`tell`) is one jitted function called from
-    a Python loop; it is compiled once per shape and per ``(f, evaluate, bounds)``: pass the
-    same function objects (not a fresh lambda per call) to reuse the compilation.
+    a Python loop, compiled once per shape and per ``(f, evaluate, bounds)``. ``f`` is static
+    (a module-level function, or a cached cost such as ``jf.make_cost(ctrl, config)`` or a
+    tuning ``Fitness``); everything it is evaluated on goes in ``data``, an argument of the
+    compiled program, so new data of the same shapes never recompiles.
 
     Args:
         f: fitness of ONE position, ``f(x, *data)``, (dim,) -> () (lower is better), vmapped

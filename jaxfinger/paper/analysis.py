@@ -204,7 +204,7 @@ def analyse_table2(res_traj, seeds) -> tuple[Table, dict]:
             "True inertia (links, load, motor; masses too) scaled, the controller's Jbar "
             "unchanged. Metric window: the whole run, from t = 0 (the start-up transient from "
             "the 1 rad initial error dominates, as MSE/MAE^2 of about 6.3 in the paper "
-            "suggests, PAPER_NOTES sec. 3). Mean ± sample std over the noise seeds."
+            "suggests, docs/paper_corrections.md sec. 3). Mean ± sample std over the noise seeds."
         ),
     )
     return table, summary
@@ -310,8 +310,8 @@ def analyse(
         "Table 3: four controllers under Gaussian noise (starting on the trajectory)",
         rows3,
         "Gaussian torque noise, mean 0, variance 0.01 N^2 m^2, each sample held 0.1 s "
-        "(ASSUMPTION, PAPER_NOTES sec. 2). Metric window: the whole run. Mean ± sample std "
-        "over the noise seeds; Table 1 gains.",
+        "(ASSUMPTION, docs/paper_corrections.md sec. 2). Metric window: the whole run. "
+        "Mean ± sample std over the noise seeds; Table 1 gains.",
     )
     done(TABLE3.name)
     rows_v, summaries["variants"] = analyse_table3(trajectories, seeds, VARIANTS, {})

@@ -1,4 +1,4 @@
-"""The paper's quantitative claims (PAPER_NOTES.md sec. 4), each decided by its rule.
+"""The paper's quantitative claims (docs/paper_corrections.md sec. 4), each decided by its rule.
 
 `claims` turns `Results` (and the PSO outcome) into one `Claim` per claim with the verdict its
 rule in `jaxfinger.paper.rules` gives; `claims_markdown` writes them as `claims.md`.
@@ -94,7 +94,7 @@ def tuned_table3_words(res: Results) -> str:
 
 
 def claims(res: Results, pso: PSOOutcome | None = None, pso_status: str = "") -> list[Claim]:
-    """Claims 1-6 of PAPER_NOTES.md sec. 4, each decided by its documented rule."""
+    """Claims 1-6 of docs/paper_corrections.md sec. 4, each decided by its documented rule."""
     s = res.settings
     out: list[Claim] = []
     horizon = f"{res.settings.plant}, {s.t_final:g} s, dt {s.dt * 1e3:g} ms, {s.integrator}"

@@ -1,4 +1,4 @@
-"""The claim rules (PAPER_NOTES.md sec. 4), written down before the results were looked at.
+"""The claim rules (docs/paper_corrections.md sec. 4), fixed before the results were looked at.
 
 Each claim of `claims.claims` is decided by these constants; `claims.md` prints them and
 `provenance.json` records them (`claim_rules`). Nothing here is tuned to make a claim hold.

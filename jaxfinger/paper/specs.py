@@ -10,14 +10,14 @@ Pei & Cheng (Symmetry 2025, 17(4):560), Sec. 4, reproduced on a `jaxfinger` plan
 - Table 3: MSE and MAE of the four controllers under Gaussian noise, starting on the
   trajectory (scenario `gaussian_noise`, whole-run window, mean +- std over noise seeds);
 - an extra table: NA-SMC's two readings of `gamma1` and the NFTSM tanh surface on the Table 3
-  scenario (PAPER_NOTES.md sec. 1-2 ask for both);
+  scenario (docs/paper_corrections.md sec. 1-2 ask for both);
 - Figs. 5-6 (PSO, `jaxfinger.paper.pso`); after it, the PSO-best NDO-NFTSM gains are run on the
   Table 2 and Table 3 scenarios over the same seeds (`TUNED_EXPERIMENTS`, one compiled call)
   and added to those tables beside the Table 1 gains.
 
 Each experiment is an `Experiment` (plain data: controllers, scenarios, inertia scales, whether
-it averages over seeds, metric window). PAPER_NOTES.md sec. 3 explains why Table 2 and Table 3
-are two scenarios (MSE/MAE^2 of 6.3 vs 1.9).
+it averages over seeds, metric window). docs/paper_corrections.md sec. 3 explains why Table 2
+and Table 3 are two scenarios (MSE/MAE^2 of 6.3 vs 1.9).
 
 The paper's step disturbance of -5 N m was designed for Liu's textbook plant (`J = 1/133`
 kg m^2); on the finger it is 5x the 0.9 N m torque limit and no controller can hold it (the
@@ -42,7 +42,7 @@ from ..sim import scenarios
 from ..sim.scenarios import Scenario
 from .rules import STEADY_START_S
 
-# Liu's textbook NDO plant, the paper's plant (PAPER_NOTES.md sec. 2): J = 1/133 kg m^2.
+# Liu's textbook NDO plant, the paper's plant (docs/paper_corrections.md sec. 2): J = 1/133 kg m^2.
 J_LIU = 1.0 / 133.0
 
 # Paper values (Tables 2 and 3, Sec. 4).
@@ -205,7 +205,7 @@ FIG11 = Experiment(
 )
 VARIANTS = Experiment(
     "table_variants",
-    "PAPER_NOTES sec. 1-2",
+    "docs/paper_corrections.md sec. 1-2",
     "NA-SMC gamma1 readings and NFTSM surface forms on the Table 3 scenario",
     (NASMC, NASMC_MULTIPLY, NFTSM, NFTSM_TANH),
     (GAUSSIAN,),

@@ -102,7 +102,8 @@ def observer_error(traj: Trajectory, t_start=0.0, t_end=None):
 def paper_cost(traj: Trajectory, w1=0.999, w2=0.001, t_start=0.0, t_end=None):
     """The paper's eq. (38): `J = integral(w1 |e| + w2 |u|) dt` (sums over joints).
 
-    Weights `w1 = 0.999`, `w2 = 0.001`: ASSUMPTION (PAPER_NOTES.md sec. 2, Liu-style tuning).
+    Weights `w1 = 0.999`, `w2 = 0.001`: ASSUMPTION (docs/paper_corrections.md sec. 2, Liu-style
+    tuning).
     """
     mask = _mask(traj, t_start, t_end)
     return w1 * _integral(jnp.abs(traj.e), traj, mask) + w2 * _integral(

@@ -13,7 +13,7 @@ components, each zero unless set:
 usual model of a human-like grasp closure. `H` is the unit step. `tau_d` enters the link side as
 in eq. (1). The Gaussian noise is drawn once per rollout from the scenario's key, one sample per
 hold interval; the hold time is an explicit, recorded parameter because the errors scale with it
-(PAPER_NOTES.md sec. 2: a 1 ms hold gives about 100x smaller errors than a 0.1 s hold).
+(docs/paper_corrections.md sec. 2: a 1 ms hold gives about 100x smaller errors than a 0.1 s hold).
 """
 
 from __future__ import annotations
@@ -204,8 +204,8 @@ def sine_disturbance(amplitude=0.05, frequency=1.0, **kwargs) -> Scenario:
 def initial_error(error=1.0, seed: int = 0, variance=0.01, hold=0.1, **kwargs) -> Scenario:
     """Paper Fig. 7 / Table 2: `sin(t)` from `q(0) = q_r(0) - error` at rest, Gaussian noise.
 
-    ASSUMPTION (PAPER_NOTES.md sec. 3): Table 2's MSE/MAE^2 of about 6.3 points to a start-up
-    transient of about 1 rad; the finger starts at rest (`e'(0) = q_r'(0)`).
+    ASSUMPTION (docs/paper_corrections.md sec. 3): Table 2's MSE/MAE^2 of about 6.3 points to a
+    start-up transient of about 1 rad; the finger starts at rest (`e'(0) = q_r'(0)`).
     """
     return scenario(
         sine(),
