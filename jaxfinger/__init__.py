@@ -18,34 +18,44 @@ The layers, bottom up (each imports only the ones below it):
     paper/        the paper's experiments, claims and report (the library knows nothing of it)
     cli/          the `jaxfinger` command
 
-`import jaxfinger` loads the simulator only; the optimisers that need optax (`jf.refine`,
-`jf.tune`), the figures (matplotlib), the paper and the command line load on first use.
+Every public name loads on first use (`jf.simulate` imports the simulator and JAX, `jf.tune`
+optax, `jf.plotting` matplotlib), so `import jaxfinger` itself is instant and the command line
+can install its Ctrl-C handling before anything heavy is imported.
 """
 
 from importlib import import_module as _import_module
 
-from . import controllers, dynamics, sim
-from .controllers import Controller
-from .dynamics import integrators, plants, stability
-from .dynamics.plants import Plant, PlantState
-from .sim import metrics, rollout, scenarios
-from .sim.batch import ScenarioBatch
-from .sim.config import SimConfig
-from .sim.cost import make_cost
-from .sim.objective import Objective
-from .sim.rollout import Trajectory, simulate
-from .sim.scenarios import Scenario
-
 __version__ = "0.1.0"
 
-# Public names that load on first use: name -> (module, attribute or None for the module).
+# Public names: name -> (module, attribute or None for the module itself), loaded on first use.
 _LAZY = {
+    "Controller": ("jaxfinger.controllers", "Controller"),
+    "Objective": ("jaxfinger.sim.objective", "Objective"),
+    "Plant": ("jaxfinger.dynamics.plants", "Plant"),
+    "PlantState": ("jaxfinger.dynamics.plants", "PlantState"),
+    "Scenario": ("jaxfinger.sim.scenarios", "Scenario"),
+    "ScenarioBatch": ("jaxfinger.sim.batch", "ScenarioBatch"),
+    "SimConfig": ("jaxfinger.sim.config", "SimConfig"),
+    "Trajectory": ("jaxfinger.sim.trajectory", "Trajectory"),
+    "make_cost": ("jaxfinger.sim.cost", "make_cost"),
+    "simulate": ("jaxfinger.sim.rollout", "simulate"),
+    "controllers": ("jaxfinger.controllers", None),
+    "dynamics": ("jaxfinger.dynamics", None),
+    "integrators": ("jaxfinger.dynamics.integrators", None),
+    "plants": ("jaxfinger.dynamics.plants", None),
+    "stability": ("jaxfinger.dynamics.stability", None),
+    "sim": ("jaxfinger.sim", None),
+    "metrics": ("jaxfinger.sim.metrics", None),
+    "rollout": ("jaxfinger.sim.rollout", None),
+    "scenarios": ("jaxfinger.sim.scenarios", None),
     "observer": ("jaxfinger.controllers.observer", None),
     "pso": ("jaxfinger.optim.pso", None),
     "refine": ("jaxfinger.optim.refine", None),
     "tuning": ("jaxfinger.optim.tuning", None),
     "tune": ("jaxfinger.optim.tuning", "tune"),
     "sharding": ("jaxfinger.scale.sharding", None),
+    "sensitivity": ("jaxfinger.scale.sensitivity", "sensitivity"),
+    "sweep": ("jaxfinger.scale.sweep", "sweep"),
     "checkpoint": ("jaxfinger.io.checkpoint", None),
     "progress": ("jaxfinger.io.progress", None),
     "provenance": ("jaxfinger.io.provenance", None),
@@ -74,26 +84,4 @@ def __dir__():
     return sorted(__all__)
 
 
-__all__ = [
-    "Controller",
-    "Objective",
-    "Plant",
-    "PlantState",
-    "Scenario",
-    "ScenarioBatch",
-    "SimConfig",
-    "Trajectory",
-    "__version__",
-    "controllers",
-    "dynamics",
-    "integrators",
-    "make_cost",
-    "metrics",
-    "plants",
-    "rollout",
-    "scenarios",
-    "sim",
-    "simulate",
-    "stability",
-    *_LAZY,
-]
+__all__ = ["__version__", *_LAZY]

@@ -219,6 +219,7 @@ def test_running_part_of_the_budget_then_resuming_to_the_full_budget_is_exact(tm
     assert_results_equal(again, full)
 
 
+@pytest.mark.slow
 def test_resume_with_stall_stopping_stops_where_the_uninterrupted_run_stops(tmp_path):
     path = tmp_path / "pso.npz"
     key = jax.random.key(0)
@@ -232,6 +233,7 @@ def test_resume_with_stall_stopping_stops_where_the_uninterrupted_run_stops(tmp_
     assert_results_equal(resumed, full)
 
 
+@pytest.mark.slow
 def test_checkpoints_are_written_every_n_iterations(tmp_path):
     path = tmp_path / "pso.npz"
     seen = []
@@ -254,6 +256,7 @@ def test_checkpoints_are_written_every_n_iterations(tmp_path):
     assert checkpoint.load_metadata(path)["iteration"] == 10  # final save
 
 
+@pytest.mark.slow
 def test_resume_without_a_checkpoint_file_starts_fresh(tmp_path):
     key = jax.random.key(2)
     fresh = pso.minimize(

@@ -230,6 +230,7 @@ def test_tanh_surface_differs_from_sig_and_matches_its_formula(key):
     assert jf.controllers.get("ndo_nftsm", surface="tanh").name == "ndo_nftsm_tanh"
 
 
+@pytest.mark.slow
 def test_ndo_erlsmc_step_matches_hand_computation(key):
     ctrl = jf.controllers.get("ndo_erlsmc")
     kc, kg = jax.random.split(key)

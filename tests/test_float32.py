@@ -53,6 +53,7 @@ def test_simulate_in_float32_is_float32_and_follows_the_float64_trajectory(refer
     assert np.max(np.abs(q64)) > 0.5  # a real trajectory, not a resting finger
 
 
+@pytest.mark.slow
 def test_make_cost_gradient_is_finite_in_float32_from_zero_error(float32):
     cost, gains = _cost(t_final=0.5)
     value, grad = jax.jit(jax.value_and_grad(cost))(gains)
@@ -63,6 +64,7 @@ def test_make_cost_gradient_is_finite_in_float32_from_zero_error(float32):
     assert any(float(leaf) != 0.0 for leaf in leaves)
 
 
+@pytest.mark.slow
 def test_float32_pso_run_is_reproducible_from_its_key(float32):
     cost, gains = _cost(t_final=0.3)
 

@@ -165,6 +165,7 @@ def chain():
     return plant, np.asarray(q), np.asarray(qd), {k: np.asarray(v) for k, v in terms.items()}
 
 
+@pytest.mark.slow
 def test_inertia_matrix_is_spd_and_is_the_kinetic_energy_hessian(chain):
     _, _, _, t = chain
     j = t["j"]
@@ -173,6 +174,7 @@ def test_inertia_matrix_is_spd_and_is_the_kinetic_energy_hessian(chain):
     np.testing.assert_allclose(j, t["hessian"], rtol=1e-12, atol=1e-18)
 
 
+@pytest.mark.slow
 def test_jdot_minus_two_c_is_skew_symmetric(chain):
     _, _, _, t = chain
     n = t["jdot"] - 2.0 * t["c"]
@@ -180,6 +182,7 @@ def test_jdot_minus_two_c_is_skew_symmetric(chain):
     np.testing.assert_allclose(n, -np.swapaxes(n, 1, 2), rtol=0, atol=1e-17)
 
 
+@pytest.mark.slow
 def test_coriolis_matches_lagrange_equations(chain):
     """`C q'` equals `d/dt (dT/dq') - dT/dq`, with `T` from the COM velocities, not `J(q)`."""
     _, _, qd, t = chain
@@ -227,6 +230,7 @@ def gravity_by_hand(plant, q):
     return out
 
 
+@pytest.mark.slow
 def test_gravity_torque_three_links_matches_hand_derivation(chain):
     plant, q, _, t = chain
     for qi, gi in zip(q, t["g"], strict=True):

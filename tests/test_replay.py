@@ -164,6 +164,7 @@ def test_numpy_nftsm_torque_and_observer_match(tmp_path, plant):
     assert np.sum(np.abs(np.diff(np.sign(arrays["s"][:, 0])))) > 10
 
 
+@pytest.mark.slow
 def test_replay_detects_a_wrong_parameter(tmp_path):
     """The replay is sensitive: a 1 % error in the tendon stiffness is visible."""
     arrays, prov = _simulate(tmp_path, "--scenario", "gaussian_noise")

@@ -11,8 +11,8 @@ the common options, then calls `args.func(args)`.
 
 Errors: every error a user can cause (bad name, malformed `--gains` JSON, unknown gain, gain out
 of range, bad number, unwritable path, usage error) is a `CLIError`, printed as one line
-`jaxfinger: error: ...` on stderr with exit status 2, never a traceback. Ctrl-C exits 130
-(`tune` checkpoints first).
+`jaxfinger: error: ...` on stderr with exit status 2, never a traceback. Ctrl-C exits 130,
+SIGTERM 143 (`tune` checkpoints first in both cases).
 
 Precision: `--x64` (every subcommand; or the environment variable `JAX_ENABLE_X64=1`) runs in
 float64; the dtype is recorded in every provenance record. It switches JAX's global flag for
@@ -22,10 +22,14 @@ the rest of the process, so it is applied right after parsing, before any array 
 from __future__ import annotations
 
 import argparse
+import gc
+import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
-from . import reproduce, simulate, tune
+from . import reproduce, simulate, sweep, tune
 from .common import PROG, CLIError, Parser, add_common_options, apply_common_options, report
 
 __all__ = ["PROG", "CLIError", "build_parser", "main"]
@@ -41,25 +45,80 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for command in (simulate, reproduce, tune):
+    for command in (simulate, reproduce, tune, sweep):
         add_common_options(command.add_parser(subparsers))
     return parser
+
+
+def _in_gc_callback(frame) -> bool:
+    """True when `frame` runs inside a `gc.callbacks` function (e.g. JAX's `_xla_gc_callback`)."""
+    codes = {getattr(cb, "__code__", None) for cb in gc.callbacks}
+    while frame is not None:
+        if frame.f_code in codes:
+            return True
+        frame = frame.f_back
+    return False
+
+
+class _Signals:
+    """SIGINT and SIGTERM raise KeyboardInterrupt (so runs checkpoint and exit cleanly), and are
+    remembered: an interrupt that a library swallowed still ends the command with 128 + signal
+    number. A signal that lands inside a garbage-collection callback, where Python would print
+    and ignore the exception, is delivered again 10 ms later, outside it."""
+
+    def __init__(self):
+        self.received: int | None = None
+        self._previous: dict = {}
+
+    def _handle(self, signum, frame):
+        self.received = signum
+        if _in_gc_callback(frame):
+            threading.Timer(0.01, os.kill, (os.getpid(), signum)).start()
+            return
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                if signal.getsignal(sig) is signal.SIG_IGN:
+                    continue  # ignored by whoever started us (e.g. `nohup`, a background job)
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        return False
+
+    def status(self) -> int:
+        return 128 + (self.received or signal.SIGINT)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point (`jaxfinger = "jaxfinger.cli:main"`): returns the exit status.
 
+    Ctrl-C (SIGINT) and SIGTERM at any moment, the lazy imports of a subcommand included, end
+    the run with one line on stderr and exit status 130 (SIGTERM: 143); `tune` checkpoints
+    first, so `--resume` continues.
+
     Args:
       argv: arguments without the program name (default `sys.argv[1:]`).
     """
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-        args.argv = None if argv is None else list(argv)
-        apply_common_options(args)
-        return int(args.func(args) or 0)
-    except CLIError as err:
-        return report(err)
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+    with _Signals() as signals:
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            args.argv = None if argv is None else list(argv)
+            apply_common_options(args, entry_point=argv is None)
+            rc = int(args.func(args) or 0)
+            if rc == 130:  # the subcommand handled the interrupt and said so
+                return signals.status()
+            if signals.received is not None:  # swallowed by a library: still an interrupt
+                raise KeyboardInterrupt
+            return rc
+        except CLIError as err:
+            return report(err)
+        except KeyboardInterrupt:
+            name = "terminated" if signals.received == signal.SIGTERM else "interrupted"
+            print(f"{PROG}: {name}", file=sys.stderr)
+            return signals.status()

@@ -1,10 +1,19 @@
 """What every subcommand shares: the program name, the user-error type, the parser class and the
-common options (`--x64`)."""
+common options (`--x64`, `--no-cache`).
+
+Compilation cache: the command line keeps JAX's persistent compilation cache in a per-user
+folder, `$JAXFINGER_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxfinger/jax`, else
+`~/.cache/jaxfinger/jax`, so a second run of the same command loads its compiled programs instead
+of compiling them again. Opt out with `--no-cache` or `JAXFINGER_NO_CACHE=1`. `cli.main(argv)`
+called from Python (tests, notebooks) leaves JAX's process-wide configuration alone unless
+`JAXFINGER_CACHE_DIR` is set.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from typing import Any
 
@@ -56,14 +65,59 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
         help="float64 (also: environment variable JAX_ENABLE_X64=1); the dtype is recorded "
         "in the provenance",
     )
+    parser.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="do not use the persistent compilation cache (also: JAXFINGER_NO_CACHE=1; "
+        "default folder ~/.cache/jaxfinger/jax, or $JAXFINGER_CACHE_DIR)",
+    )
 
 
-def apply_common_options(args: Any) -> None:
+def cache_dir() -> str:
+    """The per-user folder of the persistent compilation cache (see the module docstring)."""
+    if os.environ.get("JAXFINGER_CACHE_DIR"):
+        return os.path.abspath(os.environ["JAXFINGER_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "jaxfinger", "jax")
+
+
+def enable_cache() -> str | None:
+    """Point JAX's persistent compilation cache at `cache_dir()`; its path, or None (unusable).
+
+    Every compiled program is cached (no minimum compile time), keyed by JAX on the program, the
+    JAX version and the device, so a stale entry is never used.
+    """
+    import jax
+
+    folder = cache_dir()
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None  # no cache is slower, never wrong
+    if not os.access(folder, os.W_OK):
+        return None
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return folder
+
+
+def apply_common_options(args: Any, *, entry_point: bool = True) -> None:
     """Apply the common options; call right after parsing, before any array exists.
 
-    `--x64` switches JAX's global flag for the rest of the process.
+    `--x64` switches JAX's global flag for the rest of the process; the compilation cache is
+    switched on unless `--no-cache` / `JAXFINGER_NO_CACHE=1`, at the process entry point only
+    (`entry_point`) or when `JAXFINGER_CACHE_DIR` is set.
     """
     if args.x64:
         import jax
 
         jax.config.update("jax_enable_x64", True)
+    opted_out = getattr(args, "no_cache", False) or os.environ.get(
+        "JAXFINGER_NO_CACHE", ""
+    ) not in (
+        "",
+        "0",
+    )
+    if not opted_out and (entry_point or os.environ.get("JAXFINGER_CACHE_DIR")):
+        enable_cache()

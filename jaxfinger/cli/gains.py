@@ -20,13 +20,14 @@ def _is_numeric(value: Any) -> bool:
     return isinstance(value, list) and len(value) > 0 and all(_is_numeric(v) for v in value)
 
 
-def load_gains(spec: str, controller) -> Any:
+def load_gains(spec: str, controller, n_joints: int | None = None) -> Any:
     """Validated gains of `controller` from `--gains`: JSON overrides or a JSON file's path.
 
     The file may hold a flat object `{gain: value}` (as `jaxfinger tune` writes
     `best_gains.json`) or an object with a `"gains"` object (and optionally `"controller"`,
     which must then match). Values are numbers (or lists of numbers, per joint). Gains not named
-    keep their defaults; `controller.gains` checks the names and the allowed ranges.
+    keep their defaults; `controller.gains` checks the names, the shapes (a number, or a list
+    of `n_joints` numbers) and the allowed ranges.
 
     Raises:
       CLIError: malformed JSON, a missing file, a non-numeric value, an unknown gain name or a
@@ -60,6 +61,6 @@ def load_gains(spec: str, controller) -> Any:
         if not _is_numeric(value):
             raise CLIError(f"gain {name!r} in {source} must be a number, got {value!r}")
     try:
-        return controller.gains(**obj)
+        return controller.gains(n_joints=n_joints, **obj)
     except (ValueError, TypeError) as err:
         raise CLIError(err) from None

@@ -6,12 +6,16 @@ jaxfinger reproduce --out results/ [--quick] [--plant finger] [--seed 0] [--seed
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Any
 
 from .common import PROG, CLIError, require_positive
 
 __all__ = ["add_parser", "run"]
+
+#: Files that show a result set of `reproduce` written before manifests existed.
+_MARKERS = ("provenance.json",)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -42,6 +46,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="run the PSO experiment (Figs. 5-6; default: yes unless --quick)",
     )
     pso.add_argument("--no-pso", dest="pso", action="store_false", help="skip the PSO experiment")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the result set already in --out (its own files, listed in its manifest)",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -53,7 +62,7 @@ def run(args) -> int:
     command in the provenance.
     """
     from .. import paper
-    from ..io import files
+    from ..io import files, manifest, numbers
 
     overrides: dict[str, Any] = {"plant": args.plant, "seed": args.seed}
     if args.seeds is not None:
@@ -62,13 +71,26 @@ def run(args) -> int:
         require_positive(args.t_final, "--t-final", "s")
         overrides["t_final"] = args.t_final
     try:
+        numbers.check_seed(args.seed, "--seed")
         s = paper.settings(quick=args.quick, **overrides)
+        numbers.check_seeds(s.seed, s.n_seeds, "--seed", "--seeds")
+        previous = manifest.claim(args.out, "reproduce", force=args.force, markers=_MARKERS)
         out = files.check_writable_dir(args.out)
     except (ValueError, OSError) as err:
         raise CLIError(err) from None
     command = [PROG, *(sys.argv[1:] if args.argv is None else args.argv)]
-    rep = paper.reproduce(out, s, command=command, pso=args.pso)
-    print(f"wrote {len(rep.files)} files to {out}")
+    written: list[str] = []
+    status = "partial"
+    manifest.begin(out, "reproduce", previous, argv=command, provenance_names=_MARKERS)
+    try:
+        rep = paper.reproduce(out, s, command=command, pso=args.pso, written=written)
+        status = "complete"
+    finally:
+        # Interrupted: the manifest lists what was written and says "partial"; the provenance,
+        # written last, is absent.
+        names = [os.path.relpath(p, out) for p in written]
+        manifest.finish(out, "reproduce", names, status=status, argv=command)
+    print(f"wrote {len(rep.files)} files and {manifest.MANIFEST} to {out}")
     for c in rep.claims:
         print(f"  claim {c.number:<4} {c.verdict:<15} {c.claim}")
     return 0

@@ -7,6 +7,7 @@ jaxfinger simulate --controller ndo_nftsm --scenario gaussian_noise --out run.np
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from collections.abc import Sequence
 
@@ -56,7 +57,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--integrator", default="rk4", help="rk4 (default) or euler")
     p.add_argument("--seed", type=int, default=0, help="noise seed: key PRNGKey(seed) (default 0)")
     p.add_argument("--out", default=None, help="output .npz file (required unless --list)")
-    p.add_argument("--plot", default=None, help="also draw an overview figure to this PNG")
+    p.add_argument(
+        "--plot", default=None, help="also draw an overview figure to this .png, .pdf or .svg"
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out / --plot file")
     p.set_defaults(func=run)
     return p
 
@@ -98,6 +102,39 @@ def _build_scenario(name: str, seed: int):
     return scen._replace(key=jax.random.PRNGKey(seed))
 
 
+#: Figure formats `--plot` accepts (by suffix).
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _check_outputs(args) -> None:
+    """Formats by suffix, and no silent overwrite, before any work."""
+    if os.path.splitext(args.out)[1].lower() != ".npz":
+        raise CLIError(f"--out must name a .npz file (the trajectory arrays), got {args.out!r}")
+    if args.plot is not None and os.path.splitext(args.plot)[1].lower() not in PLOT_SUFFIXES:
+        raise CLIError(f"--plot must name a {', '.join(PLOT_SUFFIXES)} file, got {args.plot!r}")
+    if args.plot is not None and os.path.abspath(args.plot) == os.path.abspath(args.out):
+        raise CLIError("--plot and --out must be different files")
+    for option, path in (("--out", args.out), ("--plot", args.plot)):
+        if path is not None and os.path.isfile(path) and not args.force:
+            raise CLIError(f"{option} {path} exists; pass --force to overwrite it")
+
+
+def _check_memory(cfg, n_joints: int) -> None:
+    """Refuse a trajectory larger than `numbers.MAX_TRAJECTORY_BYTES` (it is kept in memory)."""
+    import jax.numpy as jnp
+
+    from ..io import numbers
+
+    size = numbers.trajectory_bytes(cfg.n_steps, n_joints, cfg.substeps, jnp.result_type(float))
+    if size > numbers.MAX_TRAJECTORY_BYTES:
+        raise CLIError(
+            f"--t-final: the trajectory of {cfg.n_steps} steps x {cfg.substeps} substeps would "
+            f"take {size / 1e9:.3g} GB of memory, more than the "
+            f"{numbers.MAX_TRAJECTORY_BYTES / 1e9:.3g} GB limit; shorten --t-final or "
+            "lengthen --dt"
+        )
+
+
 def run(args) -> int:
     """Run `jaxfinger simulate` for parsed arguments; returns the exit status."""
     if args.list:
@@ -105,9 +142,14 @@ def run(args) -> int:
         return 0
     if args.out is None:
         raise CLIError("simulate needs --out FILE.npz (or --list)")
-    if args.seed < 0:
-        raise CLIError(f"--seed must be >= 0, got {args.seed}")
+    from ..io import numbers
+
+    try:
+        numbers.check_seed(args.seed, "--seed")
+    except ValueError as err:
+        raise CLIError(err) from None
     require_positive(args.t_final, "--t-final", "s")
+    _check_outputs(args)
     from .. import controllers
     from ..controllers.base import gains_to_dict
     from ..dynamics import plants
@@ -121,10 +163,12 @@ def run(args) -> int:
         ctrl = controllers.get(args.controller, **options)
         scen = _build_scenario(args.scenario, args.seed)
         # Validated once: by `load_gains` (Table 1 defaults are valid by construction).
-        gains = ctrl.default_gains if args.gains is None else load_gains(args.gains, ctrl)
+        n_joints = plants.n_joints(plant)
+        gains = ctrl.default_gains if args.gains is None else load_gains(args.gains, ctrl, n_joints)
         cfg = SimConfig(
             t_final=args.t_final, dt=args.dt, substeps=args.substeps, integrator=args.integrator
         ).resolve(plant)
+        _check_memory(cfg, n_joints)
         out = files.check_writable_file(args.out)
         plot = None if args.plot is None else files.check_writable_file(args.plot)
     except (ValueError, OSError) as err:

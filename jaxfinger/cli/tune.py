@@ -13,7 +13,13 @@ Writes into `--out`:
   position; the npz also holds every particle's position and the refinement history);
 - `fig05_pso_fitness.png`, `fig06_pso_parameters.png` (paper Figs. 5-6);
 - `refinement.png` and `summary.md` (costs before/after refinement, Table 3 metrics);
-- `checkpoints/` (`pso.npz`, `refine.npz`): `--resume` continues an interrupted run exactly.
+- `checkpoints/` (`pso.npz`, `refine.npz`): `--resume` continues an interrupted run exactly;
+  the checkpoints hold a fingerprint of the problem, so resuming another problem is an error
+  naming what differs;
+- `manifest.json`: the files above with sizes and sha256, and the run's status (`complete`,
+  `partial` when interrupted, `failed` when no finite cost was found: exit status 1, no
+  `best_gains.json`). A folder holding a result set needs `--force` (its own files are removed
+  first) or `--resume`.
 
 Bad input raises `CLIError` (one line on stderr, exit status 2); Ctrl-C checkpoints, then exits
 130.
@@ -28,6 +34,7 @@ import math
 import os
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -100,6 +107,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--dt", type=float, default=1e-3, help="control period, s (default 1e-3)")
     p.add_argument("--out", default=None, help="output folder (default results/tune_<controller>)")
     p.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the result set already in --out (its own files, listed in its manifest)",
+    )
     p.add_argument("--checkpoint-every", type=int, default=5, help="checkpoint period (default 5)")
     p.add_argument("--sharded", action="store_true", help="spread particles over all devices")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -139,6 +151,16 @@ def _validate(args) -> None:
             raise CLIError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.refine_steps < 0:
         raise CLIError(f"--refine-steps must be >= 0, got {args.refine_steps}")
+    if args.force and args.resume:
+        raise CLIError("--force (start over) and --resume (continue) exclude each other")
+    from ..io import numbers
+
+    try:
+        numbers.check_seeds(
+            args.seed, args.noise_seeds if args.robust else 1, "--seed", "--noise-seeds"
+        )
+    except ValueError as err:
+        raise CLIError(err) from None
     require_positive(args.t_final, "--t-final", "s")
     require_positive(args.dt, "--dt", "s")
     require_positive(args.learning_rate, "--learning-rate")
@@ -193,16 +215,41 @@ def _refine_csv(history) -> str:
 
 def run(args) -> int:
     """Run `jaxfinger tune` for parsed arguments; returns the exit status (130 on Ctrl-C)."""
-    from ..io import files
+    from ..io import files, manifest
 
     _validate(args)
     out = os.path.abspath(args.out or os.path.join("results", f"tune_{args.controller}"))
     try:
+        previous = manifest.claim(
+            out, "tune", force=args.force, resume=args.resume, markers=_MARKERS
+        )
         files.check_writable_dir(out)
+    except ValueError as err:
+        raise CLIError(err) from None
     except OSError as err:
         raise CLIError(f"cannot write to the output folder: {err}") from None
+    argv = [PROG, *(sys.argv[1:] if getattr(args, "argv", None) is None else args.argv)]
+    produced: list[str] = []
     try:
-        return _run(args, out)
+        manifest.begin(
+            out,
+            "tune",
+            previous,
+            argv=argv,
+            keep=_CHECKPOINTS if args.resume else (),
+            provenance_names=("tune_provenance.json",),
+        )
+    except OSError as err:
+        raise CLIError(f"cannot write to the output folder: {err}") from None
+    status = "partial"
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            rc = _run(args, out, produced)
+        for w in caught if rc == 0 else ():  # one line each, no file/line noise
+            print(f"{PROG} tune: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
+        status = "complete" if rc == 0 else "failed"
+        return rc
     except KeyboardInterrupt:
         print(
             f"{PROG} tune: interrupted; checkpoints are in {os.path.join(out, 'checkpoints')}, "
@@ -212,9 +259,17 @@ def run(args) -> int:
         return 130
     except (ValueError, TypeError) as err:
         raise CLIError(err) from None
+    finally:
+        manifest.finish(out, "tune", [*_CHECKPOINTS, *produced], status=status, argv=argv)
 
 
-def _run(args, out: str) -> int:
+#: Files that show a result set of `tune` written before manifests existed.
+_MARKERS = ("best_gains.json", "tune_provenance.json")
+#: The checkpoints a resumed run continues from (relative to --out).
+_CHECKPOINTS = (os.path.join("checkpoints", "pso.npz"), os.path.join("checkpoints", "refine.npz"))
+
+
+def _run(args, out: str, written: list[str]) -> int:
     import jax
 
     from .. import controllers, paper
@@ -277,7 +332,15 @@ def _run(args, out: str) -> int:
     space = res.space
     names = list(space.names)
     pso_gains = tuning.to_gains(space, res.pso_result.best_position, res.problem.base_gains)
-    written = []
+    if not np.isfinite(res.cost):
+        n_eval = res.pso_result.n_iterations_run * args.particles
+        print(
+            f"{PROG}: error: tuning failed: no finite cost in {n_eval} PSO evaluations nor for "
+            f"the starting gains (every rollout diverged?); no best_gains.json written. Check "
+            "--plant, --scenario, --t-final and --dt",
+            file=sys.stderr,
+        )
+        return 1
 
     def path(name):
         written.append(name)

@@ -126,8 +126,13 @@ class Controller:
     def gains_type(self) -> type:
         return type(self.default_gains)
 
-    def gains(self, **overrides) -> Any:
-        """Default gains with some replaced, validated: `ctrl.gains(k1=20.0)`."""
+    def gains(self, n_joints: int | None = None, **overrides) -> Any:
+        """Default gains with some replaced, validated: `ctrl.gains(k1=20.0)`.
+
+        A gain is a number, or a list of one number per joint; `n_joints` (e.g.
+        `jf.plants.n_joints(plant)`) checks the lists' length now rather than at the first
+        simulation.
+        """
         unknown = set(overrides) - set(self.default_gains._fields)
         if unknown:
             raise ValueError(
@@ -137,16 +142,38 @@ class Controller:
         # Every field becomes an array (not only the overridden ones), so gains built with
         # different overrides share one jit cache entry.
         values = {**self.default_gains._asdict(), **overrides}
-        cast = {k: jnp.asarray(v, dtype=float) for k, v in values.items()}
-        return self.validate(self.gains_type(**cast))
+        cast = {}
+        for k, v in values.items():
+            try:
+                cast[k] = jnp.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"{self.name} gain {k} must be a number or a list of numbers (one per "
+                    f"joint), got {v!r}"
+                ) from None
+        return self.validate(self.gains_type(**cast), n_joints=n_joints)
 
-    def validate(self, gains) -> Any:
-        """Raise ValueError naming the first gain outside its allowed range (concrete only)."""
+    def validate(self, gains, n_joints: int | None = None) -> Any:
+        """Raise ValueError naming the first gain of a wrong shape or outside its range.
+
+        Shapes (checked also on tracers: they are static): every gain is `()` or, one value per
+        joint, `(n_joints,)`; without `n_joints` any `(n,)`. Ranges and NaN: concrete values
+        only.
+        """
         if not isinstance(gains, self.gains_type):
             raise TypeError(
                 f"{self.name} expects gains of type {self.gains_type.__name__} "
                 f"with fields {list(self.default_gains._fields)}, got {type(gains).__name__}"
             )
+        for field, value in gains._asdict().items():
+            shape = tuple(np.shape(value))
+            if len(shape) > 1 or (n_joints is not None and shape not in ((), (n_joints,))):
+                expected = "() or (n_joints,)" if n_joints is None else f"() or ({n_joints},)"
+                per = "" if n_joints is None else f" of the {n_joints}-joint plant"
+                raise ValueError(
+                    f"{self.name} gain {field} has shape {shape}; expected {expected}: a "
+                    f"number, or one number per joint{per}"
+                )
         for field, value in gains._asdict().items():
             if isinstance(value, jax.core.Tracer):
                 continue  # inside jit/vmap: bounds are the caller's (e.g. PSO's) business

@@ -1,4 +1,4 @@
-"""Nonlinear disturbance observer (NDO): paper eq. (10), corrected (docs/paper_corrections.md 1).
+"""Nonlinear disturbance observer (NDO): paper eq. (10) corrected, docs/paper_corrections.md sec. 1.
 
 Continuous time, per joint, with the lumped model `Jbar q'' + d = tau` (eq. 4):
 

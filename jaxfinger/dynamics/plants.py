@@ -15,8 +15,9 @@ left-hand side, as in eq. (1). The rigid variant ties `theta = q`:
 
 Conventions: joints are the last axis (`q: (n,)`); angles in rad, torques in N m, inertias in
 kg m^2. Joint angle `q_i` is relative to the previous link; `q = 0` is the extended finger lying
-horizontally, gravity acts along `-y` in the finger's plane (ASSUMPTION: a finger pointing
-forward with flexion downwards, the worst case for gravity load).
+horizontally, gravity acts along `-y` in the finger's plane, so flexion (positive `q`) lifts the
+links against gravity and an unpowered finger falls towards negative `q` (ASSUMPTION: a palm-up
+hand, the extended finger carrying its full weight on the MCP).
 """
 
 from __future__ import annotations

@@ -12,6 +12,11 @@ Writes are atomic: the file is written to a temporary file in the same directory
 Windows). A crash or an exception while saving leaves the previous checkpoint intact and no
 temporary file behind.
 
+Damaged or misplaced files (truncated, empty, a flipped byte caught by the zip CRC, not a
+checkpoint, a folder in the file's place, a file in the folder's place) raise
+:class:`CheckpointError`, a ``ValueError`` with one line naming the file and what to do (remove
+it, or write elsewhere); :func:`check_path` checks a destination before any work.
+
 Example:
     >>> state = {"x": jnp.zeros(3), "key": jax.random.key(0)}
     >>> checkpoint.save("run.npz", state, metadata={"iteration": 3})
@@ -30,7 +35,7 @@ import numpy as np
 
 from . import files
 
-__all__ = ["save", "load", "load_metadata"]
+__all__ = ["CheckpointError", "check_path", "save", "load", "load_metadata"]
 
 # Bumped whenever the on-disk layout changes, so old files fail loudly instead of misloading.
 FORMAT = "jaxfinger.checkpoint/1"
@@ -50,6 +55,28 @@ def _leaf_paths(tree: Any) -> tuple[list[str], list[Any], Any]:
     return paths, leaves, treedef
 
 
+def check_path(path: str | os.PathLike) -> str:
+    """`path` if a checkpoint can be written there: not a folder, in an existing folder.
+
+    Call it before any work, so a misplaced checkpoint fails at once, not at the first save.
+
+    Raises:
+        CheckpointError: (a ValueError) naming the path and what to do.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise _damaged(path, "is a folder, not a checkpoint file")
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise CheckpointError(
+            f"checkpoint folder {folder!r} is a file, not a folder; remove it or write "
+            "elsewhere (e.g. another --out folder)"
+        )
+    if not os.path.isdir(folder):
+        raise CheckpointError(f"checkpoint folder {folder!r} does not exist")
+    return path
+
+
 def save(path: str | os.PathLike, tree: Any, metadata: dict | None = None) -> None:
     """Atomically writes a pytree of arrays and a metadata dict to one ``.npz`` file.
 
@@ -66,7 +93,7 @@ def save(path: str | os.PathLike, tree: Any, metadata: dict | None = None) -> No
             written).
         OSError: if writing fails; the previous file at ``path`` is then left untouched.
     """
-    path = os.fspath(path)
+    path = check_path(path)
     paths, leaves, _ = _leaf_paths(tree)
     arrays: dict[str, np.ndarray] = {}
     leaf_info = []
@@ -95,15 +122,51 @@ def _write_npz(fh, arrays: dict[str, np.ndarray]) -> None:
     np.savez(fh, **arrays)
 
 
-def _read_header(npz) -> dict:
-    if _META_KEY not in npz.files:
-        raise ValueError("not a jaxfinger checkpoint: missing metadata entry")
-    header = json.loads(str(npz[_META_KEY][()]))
-    if header.get("format") != FORMAT:
-        raise ValueError(
-            f"unsupported checkpoint format {header.get('format')!r}; expected {FORMAT!r}"
-        )
-    return header
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be read: damaged, empty, not a checkpoint, or a folder."""
+
+
+def _damaged(path: str, reason: str) -> CheckpointError:
+    return CheckpointError(
+        f"checkpoint {path!r} {reason}; remove it to start over (or write elsewhere, e.g. "
+        "another --out folder)"
+    )
+
+
+def _read(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
+    """The header and every array of a checkpoint, read eagerly.
+
+    Raises:
+        CheckpointError: (one line, what to do) when `path` is a folder, empty, truncated, has a
+            flipped byte (zip CRC), or is not a jaxfinger checkpoint of this format.
+        FileNotFoundError: when it does not exist.
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise _damaged(path, "is a folder, not a checkpoint file")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"checkpoint {path!r} does not exist")
+    if os.path.getsize(path) == 0:
+        raise _damaged(path, "is empty (an interrupted copy?)")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            if not hasattr(npz, "files"):
+                raise _damaged(path, "is a single .npy array, not a jaxfinger checkpoint")
+            if _META_KEY not in npz.files:
+                raise _damaged(path, "is not a jaxfinger checkpoint (no metadata entry)")
+            arrays = {name: np.array(npz[name]) for name in npz.files}
+        header = json.loads(str(arrays.pop(_META_KEY)[()]))
+    except CheckpointError:
+        raise
+    except Exception as err:  # noqa: BLE001 - zip, zlib, npy-header and JSON errors alike
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise _damaged(path, f"is damaged or truncated ({type(err).__name__}: {reason})") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        found = header.get("format") if isinstance(header, dict) else None
+        raise _damaged(path, f"has format {found!r}, expected {FORMAT!r}")
+    if not isinstance(header.get("metadata"), dict) or not isinstance(header.get("leaves"), list):
+        raise _damaged(path, "has a malformed header")
+    return header, arrays
 
 
 def load_metadata(path: str | os.PathLike) -> dict:
@@ -114,9 +177,11 @@ def load_metadata(path: str | os.PathLike) -> dict:
 
     Returns:
         The metadata dict given to :func:`save`.
+
+    Raises:
+        CheckpointError: (a ValueError) a damaged file, or a folder; the message says what to do.
     """
-    with np.load(os.fspath(path), allow_pickle=False) as npz:
-        return _read_header(npz)["metadata"]
+    return _read(path)[0]["metadata"]
 
 
 def load(path: str | os.PathLike, like: Any) -> tuple[Any, dict]:
@@ -134,38 +199,40 @@ def load(path: str | os.PathLike, like: Any) -> tuple[Any, dict]:
 
     Raises:
         ValueError: if the file's leaf paths, shapes or dtypes do not match ``like``.
+        CheckpointError: (a ValueError) a damaged file, or a folder.
     """
     paths, like_leaves, treedef = _leaf_paths(like)
-    with np.load(os.fspath(path), allow_pickle=False) as npz:
-        header = _read_header(npz)
-        saved = header["leaves"]
-        saved_paths = [s["path"] for s in saved]
-        if saved_paths != paths:
-            raise ValueError(
-                f"checkpoint {os.fspath(path)!r} has leaves {saved_paths}, but `like` has {paths}"
-            )
-        out = []
-        for i, (name, ref, info) in enumerate(zip(paths, like_leaves, saved, strict=True)):
-            data = npz[f"leaf_{i}"]
-            if _is_typed_key(ref):
-                impl_obj = jax.random.key_impl(ref)
-                impl = str(impl_obj)
-                if info["key_impl"] != impl:
-                    raise ValueError(
-                        f"leaf {name}: checkpoint holds key implementation "
-                        f"{info['key_impl']!r}, `like` expects a typed key of {impl!r}"
-                    )
-                ref_data = jax.random.key_data(ref)
-                _check_leaf(name, data, ref_data.shape, ref_data.dtype)
-                out.append(jax.random.wrap_key_data(jnp.asarray(data), impl=impl_obj))
-            else:
-                if info["key_impl"] is not None:
-                    raise ValueError(
-                        f"leaf {name}: checkpoint holds a typed key, `like` has a plain array"
-                    )
-                ref_arr = np.asarray(ref) if not hasattr(ref, "dtype") else ref
-                _check_leaf(name, data, np.shape(ref_arr), ref_arr.dtype)
-                out.append(jnp.asarray(data))
+    header, arrays = _read(path)
+    saved = header["leaves"]
+    saved_paths = [s.get("path") if isinstance(s, dict) else None for s in saved]
+    if saved_paths != paths:
+        raise ValueError(
+            f"checkpoint {os.fspath(path)!r} has leaves {saved_paths}, but `like` has {paths}"
+        )
+    out = []
+    for i, (name, ref, info) in enumerate(zip(paths, like_leaves, saved, strict=True)):
+        data = arrays.get(f"leaf_{i}")
+        if data is None:
+            raise _damaged(os.fspath(path), f"lacks the array of leaf {name}")
+        if _is_typed_key(ref):
+            impl_obj = jax.random.key_impl(ref)
+            impl = str(impl_obj)
+            if info.get("key_impl") != impl:
+                raise ValueError(
+                    f"leaf {name}: checkpoint holds key implementation "
+                    f"{info.get('key_impl')!r}, `like` expects a typed key of {impl!r}"
+                )
+            ref_data = jax.random.key_data(ref)
+            _check_leaf(name, data, ref_data.shape, ref_data.dtype)
+            out.append(jax.random.wrap_key_data(jnp.asarray(data), impl=impl_obj))
+        else:
+            if info.get("key_impl") is not None:
+                raise ValueError(
+                    f"leaf {name}: checkpoint holds a typed key, `like` has a plain array"
+                )
+            ref_arr = np.asarray(ref) if not hasattr(ref, "dtype") else ref
+            _check_leaf(name, data, np.shape(ref_arr), ref_arr.dtype)
+            out.append(jnp.asarray(data))
     return jax.tree_util.tree_unflatten(treedef, out), header["metadata"]
 
 

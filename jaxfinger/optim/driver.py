@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
-from ..io import checkpoint
+from ..io import checkpoint, fingerprint
 
 __all__ = ["check_resume", "run_loop"]
 
@@ -76,21 +76,29 @@ def check_resume(path: str | os.PathLike, expected: dict, what: str) -> dict:
 
     Args:
       path: an existing checkpoint file.
-      expected: `{name: value}` that must equal the saved metadata (JSON-comparable).
+      expected: `{name: value}` that must equal the saved metadata (JSON-comparable). A
+        `"fingerprint"` entry (`{component: digest}`, `jf.io.fingerprint.of`) is compared per
+        component, so the message names the component that differs (e.g. `objective`).
       what: the optimiser, for the message (e.g. "PSO").
 
     Returns:
       The saved metadata dict.
 
     Raises:
-      ValueError: one line naming every setting that differs, and what to do.
+      ValueError: one line naming every setting that differs, and what to do; also
+        `jf.io.checkpoint.CheckpointError` (a ValueError) for a damaged file.
     """
     saved = checkpoint.load_metadata(path)
-    differ = [k for k, v in expected.items() if saved.get(k) != v]
-    if differ:
-        details = ", ".join(
-            f"{k}: checkpoint {saved.get(k)!r} vs now {expected[k]!r}" for k in differ
-        )
+    details = []
+    if "fingerprint" in expected and saved.get("fingerprint") != expected["fingerprint"]:
+        details += fingerprint.differences(saved.get("fingerprint"), expected["fingerprint"])
+    details += [
+        f"{k}: checkpoint {saved.get(k)!r} vs now {v!r}"
+        for k, v in expected.items()
+        if k != "fingerprint" and saved.get(k) != v
+    ]
+    if details:
+        details = ", ".join(details)
         raise ValueError(
             f"{what} checkpoint {os.fspath(path)!r} does not match this run ({details}); resume "
             "with the same settings, or remove the file to start over"

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from collections.abc import Callable
 from functools import partial
 from typing import Any, NamedTuple
@@ -282,6 +283,7 @@ def init(
     scale: Any = None,
     *,
     n_iterations: int = 30,
+    x0: Any = None,
 ) -> PSOState:
     """Initialises a swarm uniformly in the box (log-uniformly on log-scale coordinates).
 
@@ -296,25 +298,48 @@ def init(
             must then be > 0).
         n_iterations: total iterations planned; the inertia weight decreases linearly over
             them. Stored in the state so that a resumed run keeps the same schedule.
+        x0: optional (dim,) start inside the box (user space), e.g. the current gains: it
+            replaces particle 0's initial position (its velocity stays random), so the start is
+            always evaluated and the result is never worse than it. ``None``: all particles
+            random (the same state as without the argument).
 
     Returns:
         The initial :class:`PSOState` (iteration 0, bests at +inf).
 
     Raises:
-        ValueError: on invalid ``n_particles``, ``n_iterations``, bounds, scale or params.
+        ValueError: on invalid ``n_particles``, ``n_iterations``, bounds, scale, params or x0.
     """
     n = _check_positive_int("n_particles", n_particles)
     n_iterations = _check_positive_int("n_iterations", n_iterations)
     _check_params(params)
     lower, upper, scale = _prepare_bounds(lower, upper, scale)
-    return _init(key, lower, upper, scale, params, n_iterations, n_particles=n)
+    if x0 is not None:
+        x0 = _check_x0(x0, lower, upper)
+    return _init(key, lower, upper, scale, params, n_iterations, x0, n_particles=n)
+
+
+def _check_x0(x0: Any, lower: Array, upper: Array) -> Array:
+    """`x0` as a (dim,) array of the bounds' dtype, checked to lie in `[lower, upper]`."""
+    x = jnp.asarray(x0, dtype=lower.dtype)
+    if x.shape != lower.shape:
+        raise ValueError(f"x0 must have shape {lower.shape} (dim,), got {x.shape}")
+    if _is_concrete(x):
+        xv, lo, hi = np.asarray(x), np.asarray(lower), np.asarray(upper)
+        bad = np.flatnonzero(~(np.isfinite(xv) & (xv >= lo) & (xv <= hi)))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(
+                f"x0[{i}] = {xv[i]} must be finite and inside [lower, upper] = "
+                f"[{lo[i]}, {hi[i]}] (clip the start into the box)"
+            )
+    return x
 
 
 # Always compiled (also when called eagerly) so that every path initialises bit for bit alike:
 # eager op-by-op execution rounds `lo + u * (hi - lo)` differently from XLA's fused code.
 # n_iterations is traced (it only fills a state field): one compilation serves every budget.
 @partial(jax.jit, static_argnames=("n_particles",))
-def _init(key, lower, upper, scale, params, n_iterations, *, n_particles) -> PSOState:
+def _init(key, lower, upper, scale, params, n_iterations, x0=None, *, n_particles) -> PSOState:
     n = n_particles
     dtype = lower.dtype
     dim = lower.shape[0]
@@ -322,6 +347,8 @@ def _init(key, lower, upper, scale, params, n_iterations, *, n_particles) -> PSO
     k_state, k_pos, k_vel = jax.random.split(key, 3)
     u = jax.random.uniform(k_pos, (n, dim), dtype=dtype)
     position = jnp.clip(lo + u * (hi - lo), lo, hi)
+    if x0 is not None:  # a pytree None: a separate, static branch of the trace
+        position = position.at[0].set(jnp.clip(to_internal(x0, scale), lo, hi))
     v0 = jnp.minimum(params.v_max_frac * (hi - lo), hi - lo)
     velocity = jax.random.uniform(k_vel, (n, dim), dtype=dtype, minval=-1.0, maxval=1.0) * v0
     return PSOState(
@@ -600,6 +627,8 @@ def minimize(
     evaluate: Callable | None = None,
     callback: Callable[[int, PSOState, PSOHistory], Any] | None = None,
     stop_after: int | None = None,
+    x0: Any = None,
+    fingerprint: dict | None = None,
 ) -> PSOResult:
     """Minimises ``f`` over the box ``[lower, upper]`` with PSO.
 
@@ -645,9 +674,15 @@ def minimize(
         stop_after: stop once this many iterations (in total) have run, without changing the
             inertia schedule (which spans ``n_iterations``); with ``checkpoint_path`` a later
             ``resume=True`` call continues exactly. For time-sliced jobs.
+        x0: optional (dim,) start inside the box (user space), evaluated as particle 0 of the
+            first iteration (see :func:`init`), so the result is never worse than it.
+        fingerprint: optional ``{component: digest}`` of what defines the problem (e.g.
+            :func:`jaxfinger.io.fingerprint.of` of the plant, data and objective), stored in
+            the checkpoint; resuming with any component different is a ``ValueError`` naming it.
 
     Returns:
-        A :class:`PSOResult`.
+        A :class:`PSOResult`. If no evaluation was finite (e.g. ``f`` is NaN everywhere),
+        ``best_fitness`` is ``inf`` and a ``RuntimeWarning`` says so.
 
     Raises:
         ValueError: on invalid arguments (the message names the parameter) or a checkpoint
@@ -672,6 +707,10 @@ def minimize(
             raise ValueError("checkpoint_every requires checkpoint_path")
     if resume and checkpoint_path is None:
         raise ValueError("resume=True requires checkpoint_path")
+    if checkpoint_path is not None:
+        checkpoint.check_path(checkpoint_path)  # a folder in its place fails before any work
+    if fingerprint is not None and not isinstance(fingerprint, dict):
+        raise ValueError(f"fingerprint must be None or a dict, got {type(fingerprint).__name__}")
     if stop_after is not None:
         stop_after = _check_positive_int("stop_after", stop_after)
         if stop_after > n_iterations:
@@ -684,7 +723,7 @@ def minimize(
         raise ValueError("params fields must be scalars in minimize (use minimize_batch)")
     f_static = None if evaluate is not None else f  # f is unused then: keep the cache key small
 
-    state = init(key, lower, upper, n_particles, params, scale, n_iterations=n_iterations)
+    state = init(key, lower, upper, n_particles, params, scale, n_iterations=n_iterations, x0=x0)
     dim = state.lower.shape[0]
     meta = {
         "format": _CHECKPOINT_FORMAT,
@@ -696,6 +735,10 @@ def minimize(
         "init_key": _key_meta(key),
         "dtype": str(state.position.dtype),
     }
+    if x0 is not None:
+        meta["x0"] = [float(v) for v in np.asarray(x0, dtype=float).ravel()]
+    if fingerprint is not None:
+        meta["fingerprint"] = dict(fingerprint)
     empty_row = PSOHistory(
         best_fitness=state.global_best_fitness,
         mean_fitness=state.global_best_fitness,
@@ -772,6 +815,14 @@ def minimize(
     run_time_s = time.perf_counter() - t0
     if checkpoint_path is not None:
         save(state)
+    if not bool(np.isfinite(np.asarray(state.global_best_fitness))):
+        warnings.warn(
+            f"pso.minimize: no finite fitness in {int(state.iteration)} iterations x "
+            f"{n_particles} particles (is f NaN or inf everywhere, e.g. every rollout "
+            "diverged?); best_fitness is inf and best_position is not a minimum",
+            RuntimeWarning,
+            stacklevel=2,
+        )
 
     return PSOResult(
         best_position=best_position(state),

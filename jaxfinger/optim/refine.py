@@ -223,6 +223,7 @@ def refine(
     checkpoint_every: int | None = None,
     resume: bool = False,
     callback: Callable[[int, dict], Any] | None = None,
+    fingerprint: dict | None = None,
 ) -> RefineResult:
     """Refine the tuned gains of `gains0` by gradient descent on `cost` inside the box.
 
@@ -250,6 +251,9 @@ def refine(
         uninterrupted run's.
       callback: `callback(steps_done, info)` after each step, `info` a dict of this step's
         `cost`, `true_cost`, `grad_norm`, `best`; raising `KeyboardInterrupt` acts like Ctrl-C.
+      fingerprint: optional `{component: digest}` of what defines the problem
+        (`jf.io.fingerprint.of`), stored in the checkpoint; resuming with a different component
+        is a ValueError naming it.
 
     Returns:
       `RefineResult`; `true_cost_after <= true_cost_before` always.
@@ -283,6 +287,10 @@ def refine(
         )
     if resume and checkpoint_path is None:
         raise ValueError("resume=True requires checkpoint_path")
+    if checkpoint_path is not None:
+        checkpoint_lib.check_path(checkpoint_path)  # a folder in its place fails before any work
+    if fingerprint is not None and not isinstance(fingerprint, dict):
+        raise ValueError(f"fingerprint must be None or a dict, got {type(fingerprint).__name__}")
     smooth_gain = None
     if smoothing is not None:
         smooth_gain = smoothing.gain
@@ -314,6 +322,21 @@ def refine(
             return jnp.asarray(np.nan, dtype)  # unused by the step; fixed abstract signature
         return jnp.asarray(smoothing_value(smoothing, true_smooth, k, n_steps), dtype)
 
+    meta = {
+        "format": _CHECKPOINT_FORMAT,
+        "n_steps": n_steps,
+        "space": space.as_dict(),
+        "x0": x0.tolist(),
+        "smoothing": None if smoothing is None else dict(smoothing._asdict()),
+        "dtype": str(np.dtype(dtype)),
+        "learning_rate": learning_rate if optimizer is DEFAULT_OPTIMIZER else None,
+    }
+    if fingerprint is not None:
+        meta["fingerprint"] = dict(fingerprint)
+    # A checkpoint of another run fails before anything is compiled.
+    saved_meta = None
+    if resume and os.path.exists(checkpoint_path):
+        saved_meta = driver.check_resume(checkpoint_path, meta, "refine")
     t0 = time.perf_counter()
     y0 = to_unconstrained(space, jnp.asarray(x0, dtype))
     opt_state = optimizer.init(y0)
@@ -329,15 +352,6 @@ def refine(
     best_cost, best_y, best_step = true_before, y0, -1
     start = 0
     message = ""
-    meta = {
-        "format": _CHECKPOINT_FORMAT,
-        "n_steps": n_steps,
-        "space": space.as_dict(),
-        "x0": x0.tolist(),
-        "smoothing": None if smoothing is None else dict(smoothing._asdict()),
-        "dtype": str(np.dtype(dtype)),
-        "learning_rate": learning_rate if optimizer is DEFAULT_OPTIMIZER else None,
-    }
 
     def tree(step):
         return {
@@ -354,8 +368,8 @@ def refine(
         extra = {"step": step, "stopped": message}
         checkpoint_lib.save(checkpoint_path, tree(step), metadata={**meta, **extra})
 
-    if resume and os.path.exists(checkpoint_path):
-        saved = driver.check_resume(checkpoint_path, meta, "refine")
+    if saved_meta is not None:
+        saved = saved_meta
         loaded, _ = checkpoint_lib.load(checkpoint_path, tree(0))
         y, opt_state, best_y = loaded["y"], loaded["opt_state"], loaded["best_y"]
         best_cost = float(loaded["best_cost"])

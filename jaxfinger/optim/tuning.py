@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -34,6 +35,7 @@ from .. import controllers as controllers_lib
 from ..controllers.base import Controller
 from ..dynamics import plants as plants_lib
 from ..dynamics.plants import Plant
+from ..io import fingerprint as fingerprint_lib
 from ..sim.config import SimConfig
 from ..sim.objective import Objective
 from . import pso
@@ -83,6 +85,50 @@ class TuneResult(NamedTuple):
     space: SearchSpace
     problem: Problem  # the fitness, its data (base gains, batch) and the nominal plant
     settings: dict  # everything needed to replay the run (JSON-ready)
+    cost_start: float = float("nan")  # aggregate cost of the starting (base) gains
+    fingerprint: dict | None = None  # {component: digest} stored in the checkpoints
+
+
+def _optimizer_id(optimizer, dim: int) -> Any:
+    """What identifies an optax optimizer: its functions' names and its initial state."""
+    if optimizer is None:
+        return "default"
+    state = optimizer.init(jnp.zeros((dim,)))
+    names = [getattr(fn, "__qualname__", repr(fn)) for fn in (optimizer.init, optimizer.update)]
+    return {"functions": names, "state": fingerprint_lib.digest(state)}
+
+
+def run_fingerprint(problem: Problem, pso_settings: dict, refine_settings: dict | None):
+    """`{component: digest}` of what defines a tuning run (see `jf.io.fingerprint`).
+
+    Components: `plant` (nominal), `batch` (true plants and scenarios), `objective` (kind,
+    weights, window, aggregate, alpha), `config` (the resolved SimConfig), `controller` (name,
+    which encodes its options, default gains, bounds), `space`, `base_gains`, `pso` (swarm size,
+    iterations, params, bounds mode, key, start), `version` (jaxfinger), and, when given,
+    `refine` (steps, learning rate, optimizer, smoothing).
+    """
+    from .. import __version__
+
+    fit, data = problem.fitness, problem.data
+    ctrl = fit.controller
+    parts = dict(
+        plant=problem.plant,
+        batch=data.batch,
+        objective={**fit.objective.as_dict(), "aggregate": fit.aggregate, "alpha": fit.alpha},
+        config=fit.config.as_dict(),
+        controller={
+            "name": ctrl.name,
+            "default_gains": controllers_lib.gains_to_dict(ctrl.default_gains),
+            "bounds": {k: list(b) for k, b in ctrl.bounds.items()},
+        },
+        space=problem.space.as_dict(),
+        base_gains=data.base_gains,
+        pso=pso_settings,
+        version=__version__,
+    )
+    if refine_settings is not None:
+        parts["refine"] = refine_settings
+    return fingerprint_lib.of(**parts)
 
 
 def _key_list(key) -> list[int]:
@@ -135,6 +181,7 @@ def tune(
     resume: bool = False,
     sharded: bool = False,
     callback: Callable[[str, int], Any] | None = None,
+    start_candidate: bool = True,
     **settings,
 ) -> TuneResult:
     """Tune a controller: PSO over the search space, then optional gradient refinement.
@@ -166,6 +213,15 @@ def tune(
         devices, each device running its particles x scenarios).
       callback: `callback(stage, count)` after every PSO iteration (`stage="pso"`) and every
         refinement step (`"refine"`); raising `KeyboardInterrupt` in it acts like Ctrl-C.
+      start_candidate: particle 0 starts at the base gains (their tuned coordinates clipped into
+        the box), so the result is never worse than the start; False: all particles random
+        (as before this option existed: reproduces results recorded without it).
+
+    Failure is reported, not hidden: when nothing finite was found, `pso.minimize` warns
+    (RuntimeWarning) and `cost` is inf; when the result is worse than the starting gains (only
+    possible with `start_candidate=False`, or by rounding), a RuntimeWarning says so and the
+    starting gains are returned. Resuming checks the checkpoints' fingerprint
+    (`run_fingerprint`): any other problem is a ValueError naming the component that differs.
 
     Returns:
       `TuneResult`.
@@ -175,10 +231,20 @@ def tune(
     plant = plants_lib.get(plant) if isinstance(plant, str) else plant
     controller = controllers_lib.get(controller) if isinstance(controller, str) else controller
     space = search_space(controller) if space is None else space
+    controller.validate(
+        controller.default_gains if base_gains is None else base_gains,
+        n_joints=plants_lib.n_joints(plant),
+    )
     if not (isinstance(refine_steps, int) and refine_steps >= 0):
         raise ValueError(f"refine_steps must be an integer >= 0, got {refine_steps!r}")
     if resume and checkpoint_dir is None:
         raise ValueError("resume=True requires checkpoint_dir")
+    if checkpoint_dir is not None and os.path.exists(checkpoint_dir):
+        if not os.path.isdir(checkpoint_dir):
+            raise ValueError(
+                f"checkpoint_dir {os.fspath(checkpoint_dir)!r} is a file, not a folder; remove "
+                "it or pass another folder (--out)"
+            )
     problem = make_objective(
         plant,
         controller,
@@ -197,6 +263,32 @@ def tune(
     pso_path = None if checkpoint_dir is None else os.path.join(checkpoint_dir, "pso.npz")
     refine_path = None if checkpoint_dir is None else os.path.join(checkpoint_dir, "refine.npz")
     pso_callback = None if callback is None else (lambda it, state, row: callback("pso", it))
+    # The start is always a candidate: particle 0 begins at the base gains (clipped into the box).
+    x_start = (
+        None
+        if not start_candidate
+        else np.clip(
+            np.asarray(from_gains(space, data.base_gains), dtype=float),
+            np.asarray(space.lower, dtype=float),
+            np.asarray(space.upper, dtype=float),
+        )
+    )
+    pso_settings = {
+        "n_particles": n_particles,
+        "n_iterations": n_iterations,
+        "params": {k: float(v) for k, v in (params or pso.PSOParams())._asdict().items()},
+        "bounds": bounds,
+        "key": _key_list(key),
+        "x0": None if x_start is None else x_start.tolist(),
+    }
+    refine_settings = {
+        "refine_steps": refine_steps,
+        "learning_rate": learning_rate,
+        "optimizer": _optimizer_id(optimizer, space.dim),
+        "smoothing": None if smoothing is None else dict(smoothing._asdict()),
+    }
+    fp_pso = run_fingerprint(problem, pso_settings, None)
+    fp_all = run_fingerprint(problem, pso_settings, refine_settings)
     pso_res = pso.minimize(
         None if sharded else fitness,
         np.asarray(space.lower),
@@ -214,6 +306,8 @@ def tune(
         resume=resume,
         evaluate=_sharded_swarm(fitness) if sharded else None,
         callback=pso_callback,
+        x0=x_start,
+        fingerprint=fp_pso,
     )
     x_pso = np.asarray(pso_res.best_position)
     gains_pso = to_gains(space, jnp.asarray(x_pso), data.base_gains)
@@ -235,6 +329,7 @@ def tune(
             checkpoint_every=checkpoint_every if refine_path is not None else None,
             resume=resume,
             callback=refine_callback,
+            fingerprint=fp_all,
         )
         gains = refine_res.gains
     # Every reported cost comes from one compiled program (`problem.evaluate`), so they compare
@@ -244,6 +339,15 @@ def tune(
     cost_pso = problem.cost_of(gains_pso)
     if refine_res is not None and not cost <= cost_pso:
         gains, per_scenario, cost = gains_pso, problem.evaluate(gains_pso), cost_pso
+    cost_start = problem.cost_of(data.base_gains)
+    if not cost <= cost_start and np.isfinite(cost_start):
+        warnings.warn(
+            f"tune: the tuned gains (cost {cost:.6g}) are no better than the starting gains "
+            f"(cost {cost_start:.6g}); returning the starting gains",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        gains, per_scenario, cost = data.base_gains, problem.evaluate(data.base_gains), cost_start
     run_settings = {
         "plant_nominal_jbar": np.asarray(plant.jbar).tolist(),
         "controller": controller.name,
@@ -273,6 +377,8 @@ def tune(
         space=space,
         problem=problem,
         settings=run_settings,
+        cost_start=cost_start,
+        fingerprint=fp_all,
     )
 
 

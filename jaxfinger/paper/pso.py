@@ -91,6 +91,7 @@ def pso_experiment(
         smoothing=smoothing,
         t_final=cfg.t_final,
         progress=progress,
+        start_candidate=False,  # the paper's PSO: a uniformly random initial swarm
     )
     hist = res.pso_result.history
     names = list(res.space.names)

@@ -105,6 +105,7 @@ def reproduce(
     stream: TextIO | None = None,
     command: list[str] | None = None,
     pso: bool | None = None,
+    written: list[str] | None = None,
 ) -> Reproduction:
     """Run every experiment and write figures, tables (md + csv), claims and provenance.
 
@@ -116,6 +117,8 @@ def reproduce(
       pso: run the PSO experiment (Figs. 5-6, `pso.run_pso`), then its best gains on the
         Table 2 and Table 3 scenarios (`tuned.add_tuned_rows`); default: yes except for quick
         runs (PSO takes longer than the whole quick reproduction).
+      written: optional list that receives the path of every file as soon as it is written
+        (so a caller can list the files of an interrupted run in its manifest).
 
     Returns:
       A `Reproduction` with the results, the claims, the written paths and the provenance.
@@ -147,7 +150,7 @@ def reproduce(
     trajectories, wall = execute(plant, groups, cfg, log=log)
     res = analyse(trajectories, s, plant, cfg, log=log)
 
-    written: list[str] = []
+    written = [] if written is None else written
 
     def write_text(name, text):
         path = os.path.join(out_dir, name)

@@ -3,6 +3,7 @@
 Importing this package imports matplotlib; the rest of jaxfinger never does.
 """
 
+from .maps import plot_sweep, plot_tornado, sweep_figure, tornado_figure
 from .style import CONTROLLER_COLORS, DPI, controller_color, save_figure
 from .trajectories import disturbance_figure, torque_figure, tracking_figure, trajectory_figure
 from .tuning import (
@@ -24,9 +25,13 @@ __all__ = [
     "plot_fitness",
     "plot_parameters",
     "plot_refinement",
+    "plot_sweep",
+    "plot_tornado",
     "refinement_figure",
     "save_figure",
+    "sweep_figure",
     "torque_figure",
+    "tornado_figure",
     "tracking_figure",
     "trajectory_figure",
 ]

@@ -83,7 +83,8 @@ def cost_terms(
 @functools.cache
 def _pure_cost(controller: Controller, config: SimConfig, objective: Objective, checkpoint: bool):
     def cost(gains, plant: Plant, scenario: Scenario):
-        controller.validate(gains)  # type and (for concrete values) ranges; tracers pass
+        # Type and shapes; ranges for concrete values (tracers pass).
+        controller.validate(gains, n_joints=plants.n_joints(plant))
         terms = cost_terms(plant, controller, gains, scenario, config, objective.window, checkpoint)
         return objective.value(terms, plants.n_joints(plant))
 

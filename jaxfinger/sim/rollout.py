@@ -107,7 +107,7 @@ def simulate(
     """
     gains = controller.default_gains if gains is None else gains
     scenario = scenarios.nominal() if scenario is None else scenario
-    controller.validate(gains)
+    controller.validate(gains, n_joints=plants.n_joints(plant))
     cfg = config_of(config, settings).resolve(plant)
     if is_concrete(scenario):
         scenarios.check(scenario, cfg.dt)
@@ -145,7 +145,7 @@ def simulate_batch(
     Returns:
       A `Trajectory` whose arrays have a leading batch axis `(B, ...)`.
     """
-    controller.validate(gains)
+    controller.validate(gains, n_joints=plants.n_joints(plant))
     if not config.resolved:
         config = config.resolve(
             plant, *(plants.scale_inertia(plant, s.inertia_scale) for s in scenario_list)

@@ -24,6 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..io import numbers
+
 
 class Reference(NamedTuple):
     offset: jax.Array | float = 0.0  # rad
@@ -182,7 +184,7 @@ def scenario(
         initial_error=initial_error,
         initial_velocity_error=initial_velocity_error,
         inertia_scale=inertia_scale,
-        key=jax.random.PRNGKey(seed),
+        key=jax.random.PRNGKey(numbers.check_seed(seed)),  # 0 <= seed < 2**32 (no aliasing)
     )
 
 

@@ -1,0 +1,490 @@
+"""`jf.sweep`: grids and samples over plant, scenario, gains and static configuration.
+
+    res = jf.sweep(["plant.tendon_stiffness=log:1:1000:40", "gains.K=log:5:500:40"],
+                   controllers=["ndo_nftsm", "ndo_pid"], config=jf.SimConfig(t_final=6.0),
+                   metrics=("paper", "mse"), out="sweep_out")    # chunked, resumable
+    res["mse"], res["diverged"], res.grid("mse", controller="ndo_pid")
+    res.to_csv("table.csv")
+
+Data axes (`plant.*`, `scenario.*`, `gains.*`) are one compiled, vmapped program per static
+group; the static axes (`config.dt`, `config.substeps`, `config.integrator`, `config.model`) and
+the controllers make the groups. Each group is resolved once: with `substeps` automatic the
+group runs at the largest recommended count over its true plants (one compilation, not one per
+plant); with `substeps` given, a point whose true plant it integrates unstably is reported
+(`status` "unstable" and `stable_substeps`) and not run, and the rest goes on. Points that
+resolve to the same program share it.
+
+Evaluation is chunked (`chunk_size` rollouts at a time, the last chunk padded so no chunk
+retraces) and spread over every local device (`shard_evaluate`). With `out`, each finished
+chunk is an atomic file `out/chunks/chunk_NNNNNN.npz`; `resume=True` reloads them after a kill
+and computes only the rest. `out/spec.json` holds a fingerprint of the sweep, so another sweep
+refuses to resume there. A diverged rollout is a row like any other: `diverged` True,
+`t_diverged` its time, every metric `inf`.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import functools
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+
+import jax
+import numpy as np
+
+from .. import controllers as controllers_mod
+from ..controllers.base import Controller, gains_to_dict
+from ..dynamics import plants as plants_mod
+from ..dynamics import stability
+from ..dynamics.plants import Plant
+from ..io import files, progress, provenance
+from ..sim import scenarios as scenarios_mod
+from ..sim.config import SimConfig
+from ..sim.objective import Objective
+from ..sim.scenarios import Scenario
+from ..sim.summary import METRICS, metric_values, summary_terms
+from . import sharding
+from .axes import as_axes, points
+from .table import SweepResult, build_columns
+
+__all__ = ["SweepResult", "sweep"]
+
+_TRACES: collections.Counter = collections.Counter()  # (controller name, config) -> traces
+
+
+# --- building the batched data -----------------------------------------------------------------
+
+
+def _set_path(tree, path: Sequence[str], value):
+    head, *rest = path
+    if not rest:
+        return tree._replace(**{head: value})
+    return tree._replace(**{head: _set_path(getattr(tree, head), rest, value)})
+
+
+def _batched(base, values: dict, rows: np.ndarray, dtype):
+    """`base` (a NamedTuple pytree) with every leaf given a leading axis of `len(rows)` and the
+    swept fields (`{field path: (N,) values}`) set from `values[...][rows]`."""
+    b = len(rows)
+
+    def leaf(x):
+        x = np.asarray(x)
+        kind = x.dtype if x.dtype.kind in "ui" else dtype
+        return np.broadcast_to(x.astype(kind), (b, *x.shape)).copy()
+
+    out = jax.tree.map(leaf, base)
+    for path, column in values.items():
+        old = out
+        for p in path.split("."):
+            old = getattr(old, p)
+        new = np.asarray(column[rows], dtype=dtype).reshape((b,) + (1,) * (old.ndim - 1))
+        out = _set_path(out, path.split("."), np.broadcast_to(new, old.shape).copy())
+    return out
+
+
+def _concrete(base, values: dict, row: int):
+    """`base` with the swept fields of one point (numbers broadcast over joints)."""
+    out = base
+    for path, column in values.items():
+        old = out
+        for p in path.split("."):
+            old = getattr(old, p)
+        new = np.broadcast_to(np.asarray(column[row], np.asarray(old).dtype), np.shape(old))
+        out = _set_path(out, path.split("."), jax.numpy.asarray(new))
+    return out
+
+
+# --- checks ------------------------------------------------------------------------------------
+
+
+def _check_axes(axes, ctrls, plant, scenario, config) -> None:
+    """One-line ValueError naming the axis for a value the sweep cannot run."""
+    for axis in axes:
+        try:
+            if axis.group == "gains":
+                for ctrl in ctrls:
+                    if axis.field not in ctrl.default_gains._fields:
+                        raise ValueError(
+                            f"{ctrl.name} has no gain {axis.field!r} (gains: "
+                            f"{list(ctrl.default_gains._fields)})"
+                        )
+                    bound = ctrl.bounds.get(axis.field)
+                    for v in axis.values:
+                        if bound is not None and not bound.contains(np.asarray(v)):
+                            raise ValueError(
+                                f"{v:g} is outside the allowed range {bound.describe()} of "
+                                f"{ctrl.name} gain {axis.field}"
+                            )
+            elif axis.group == "plant":
+                for v in axis.values:
+                    plants_mod.check(_concrete(plant, {axis.field: np.asarray([v])}, 0))
+            elif axis.group == "scenario":
+                for v in axis.values:
+                    scen = _concrete(scenario, {axis.field: np.asarray([v])}, 0)
+                    scenarios_mod.check(scen, config.dt)
+            elif axis.field == "dt":
+                for v in axis.values:
+                    config.replace(dt=v)
+                    scenarios_mod.check(scenario, v)
+            else:
+                for v in axis.values:
+                    config.replace(**{axis.field: v})
+        except ValueError as err:
+            raise ValueError(f"axis {axis.name!r}: {' '.join(str(err).split())}") from None
+
+
+def _controllers(controllers) -> tuple[Controller, ...]:
+    if isinstance(controllers, str | Controller):
+        controllers = [controllers]
+    out = tuple(c if isinstance(c, Controller) else controllers_mod.get(c) for c in controllers)
+    if not out:
+        raise ValueError("controllers must name at least one controller")
+    names = [c.name for c in out]
+    if len(set(names)) != len(names):
+        raise ValueError(f"controllers are given twice: {names}")
+    return out
+
+
+def _base_gains(gains, ctrls) -> dict:
+    if gains is None:
+        gains = {}
+    elif not isinstance(gains, dict):
+        if len(ctrls) != 1:
+            raise ValueError("gains for several controllers: pass {controller name: gains}")
+        gains = {ctrls[0].name: gains}
+    unknown = sorted(set(gains) - {c.name for c in ctrls})
+    if unknown:
+        raise ValueError(f"gains given for controllers not swept: {unknown}")
+    out = {}
+    for c in ctrls:
+        g = gains.get(c.name, c.default_gains)
+        out[c.name] = c.validate(c.gains(**g) if isinstance(g, dict) else g)
+    return out
+
+
+# --- evaluation --------------------------------------------------------------------------------
+
+
+@functools.cache
+def _evaluator(controller, config, window, metrics, weights, n_joints):
+    """The sharded, vmapped summary of one static group: `((gains, plant, scen)) -> dict`."""
+
+    def batched(data):
+        _TRACES[(controller.name, config)] += 1  # runs once per trace (tests: no retracing)
+
+        def one(gains, plant, scen):
+            summary = summary_terms(plant, controller, gains, scen, config, window)
+            values = metric_values(summary, metrics, n_joints, weights)
+            return values, summary.terms.diverged, summary.t_diverged
+
+        return jax.vmap(one)(*data)
+
+    mesh = sharding.particle_mesh(jax.local_devices())
+    return sharding.shard_evaluate(batched, mesh=mesh)
+
+
+def _static_groups(pts, axes, plant, scenario, config, n_points):
+    """Resolve each distinct (static values, true plant) once.
+
+    Returns `(programs, row_program, substeps, stable)`: the distinct resolved configs, the
+    per-point index into them (-1: unstable), the substeps per point (used, or asked for an
+    unstable point) and the stable substep count of each unstable point (0 elsewhere).
+    """
+    static = [a for a in axes if a.static]
+    plant_axes = {a.field: pts[a.name] for a in axes if a.group == "plant"}
+    scale = pts.get("scenario.inertia_scale")
+    scale = np.full(n_points, float(np.asarray(scenario.inertia_scale))) if scale is None else scale
+    static_keys = list(zip(*(pts[a.name] for a in static), strict=True)) if static else None
+    plant_cols = [*plant_axes.values(), scale]
+    plant_keys = list(zip(*(np.asarray(c, float).tolist() for c in plant_cols), strict=True))
+    keys = plant_keys if static_keys is None else list(zip(static_keys, plant_keys, strict=True))
+    first: dict = {}  # key -> first row with it
+    for row, key in enumerate(keys):
+        first.setdefault(key, row)
+    resolved_of: dict = {}  # key -> (asked config, resolved config | None, stable substeps)
+    for key, row in first.items():
+        cfg = config.replace(**{a.field: pts[a.name][row] for a in static}) if static else config
+        true_plant = plants_mod.scale_inertia(_concrete(plant, plant_axes, row), scale[row])
+        try:
+            resolved_of[key] = (cfg, cfg.resolve(true_plant), 0)
+        except ValueError:
+            auto_rigid = cfg.model == "auto" and plants_mod.is_rigid(true_plant)
+            rigid = cfg.model == "rigid" or auto_rigid
+            n = stability.minimum_stable_substeps(
+                true_plant, cfg.dt, cfg.integrator, rigid, cfg.substeps or 1
+            )
+            resolved_of[key] = (cfg, None, n)
+    # Automatic substeps: one count per static group, the largest its true plants need.
+    group_substeps: dict = {}
+    for cfg, resolved, _ in resolved_of.values():
+        if resolved is not None and cfg.substeps is None:
+            g = (cfg, resolved.model)
+            group_substeps[g] = max(group_substeps.get(g, 1), resolved.substeps)
+    programs, program_of = [], {}
+    for key, (cfg, resolved, n) in resolved_of.items():
+        if resolved is None:
+            program_of[key] = (-1, cfg.substeps, n)
+            continue
+        if cfg.substeps is None:
+            resolved = resolved.replace(substeps=group_substeps[(cfg, resolved.model)])
+        if resolved not in programs:
+            programs.append(resolved)
+        program_of[key] = (programs.index(resolved), resolved.substeps, 0)
+    table = np.asarray([program_of[key] for key in keys], dtype=np.int64).reshape(-1, 3)
+    return programs, table[:, 0], table[:, 1], table[:, 2]
+
+
+def _points_hash(pts: dict) -> str:
+    digest = hashlib.sha256()
+    for name, column in sorted(pts.items()):
+        column = np.asarray(column)
+        digest.update(name.encode())
+        digest.update(column.tobytes() if column.dtype != object else repr(list(column)).encode())
+    return digest.hexdigest()
+
+
+def _fingerprint(spec: dict) -> str:
+    text = json.dumps(provenance.to_jsonable(spec), sort_keys=True, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _prepare_out(out: str, fingerprint: str, spec: dict, resume: bool) -> str:
+    out = files.check_writable_dir(out)
+    chunks = os.path.join(out, "chunks")
+    spec_path = os.path.join(out, "spec.json")
+    if os.path.exists(spec_path):
+        with open(spec_path) as fh:
+            old = json.load(fh).get("fingerprint")
+        if old != fingerprint:
+            raise ValueError(
+                f"out={out} holds another sweep (fingerprint {old}, this one {fingerprint}): "
+                "choose another folder or remove it"
+            )
+        done = os.path.isdir(chunks) and any(f.endswith(".npz") for f in os.listdir(chunks))
+        if done and not resume:
+            raise ValueError(
+                f"out={out} holds finished chunks of this sweep: pass resume=True (--resume) "
+                "to continue it, or choose another folder"
+            )
+    else:
+        provenance.atomic_write_json(spec_path, {"fingerprint": fingerprint, "spec": spec})
+    os.makedirs(chunks, exist_ok=True)
+    return chunks
+
+
+def _load_chunk(path: str, fingerprint: str):
+    try:
+        with np.load(path) as data:
+            if str(data["fingerprint"]) != fingerprint:
+                return None
+            return {k: data[k] for k in data.files if k != "fingerprint"}
+    except (OSError, KeyError, ValueError):
+        return None  # unreadable: computed again
+
+
+def _run_plan(
+    plan,
+    loaded,
+    compute,
+    path_of,
+    fingerprint,
+    values,
+    diverged,
+    t_div,
+    metrics,
+    n_points,
+    bar,
+    callback,
+) -> None:
+    """Fill the result columns chunk by chunk (loaded from its file, or computed and saved)."""
+    for k, (ci, pi, rows, size) in enumerate(plan):
+        chunk = loaded.get(k)
+        if chunk is None:
+            chunk = compute(ci, pi, rows, size)
+            path = path_of(k)
+            if path is not None:
+                files.atomic_savez(path, **chunk, fingerprint=np.asarray(fingerprint))
+        idx = ci * n_points + rows
+        for m in metrics:
+            values[m][idx] = chunk[f"metric_{m}"]
+        diverged[idx], t_div[idx] = chunk["diverged"], chunk["t_diverged"]
+        if bar is not None:
+            first = values[metrics[0]]
+            finite = first[np.isfinite(first)]
+            best = float(finite.min()) if finite.size else float("nan")
+            bar.update(k + 1, best, float(finite.mean()) if finite.size else float("nan"))
+        if callback is not None:
+            callback(k + 1, len(plan))
+
+
+def sweep(
+    axes,
+    controllers="ndo_nftsm",
+    *,
+    plant: Plant | None = None,
+    scenario: Scenario | None = None,
+    gains=None,
+    config: SimConfig | None = None,
+    metrics: Sequence[str] = ("paper",),
+    weights=(0.999, 0.001),
+    window=(0.0, None),
+    sample: str = "grid",
+    n: int | None = None,
+    seed: int = 0,
+    chunk_size: int = 1024,
+    out: str | os.PathLike | None = None,
+    resume: bool = False,
+    show_progress: bool = False,
+    callback: Callable[[int, int], None] | None = None,
+) -> SweepResult:
+    """Evaluate `metrics` at every point of `axes` for every controller.
+
+    Args:
+      axes: spec strings (`"plant.tendon_stiffness=log:1:1000:40"`), `Axis` objects, or a
+        mapping `{name: values or "lin:..."}` (see `jaxfinger.scale.axes`).
+      controllers: names or `Controller`s; every point is run for each.
+      plant, scenario: the base data (default `finger()`, `nominal()`); axes override fields.
+      gains: base gains (one controller) or `{controller name: gains or dict}` (default: each
+        controller's defaults).
+      config: the base `SimConfig` (default `SimConfig(t_final=6.0)`); config axes override.
+      metrics: names from `jaxfinger.sim.summary.METRICS`; `weights` of "paper"; `window` (s).
+      sample: "grid", "random" or "sobol" (`n` points, `seed` for "random").
+      chunk_size: rollouts per compiled call (bounded memory).
+      out: folder for the chunk files (resumable), `sweep.csv` and `sweep.npz`.
+      resume: continue the sweep in `out` from its finished chunks.
+      show_progress: a progress line on stderr per chunk.
+      callback: `callback(chunks_done, chunks_total)` after every chunk (e.g. to stop).
+
+    Returns:
+      A `SweepResult`.
+    """
+    t_start = time.perf_counter()
+    axes = as_axes(axes)
+    ctrls = _controllers(controllers)
+    plant = plants_mod.finger() if plant is None else plant
+    scenario = scenarios_mod.nominal() if scenario is None else scenario
+    if scenario.key is None:
+        scenario = scenario._replace(key=jax.random.PRNGKey(0))
+    config = SimConfig(t_final=6.0) if config is None else config
+    metrics = tuple(metrics)
+    bad = [m for m in metrics if m not in METRICS]
+    if bad or not metrics:
+        raise ValueError(f"metrics must be names from {list(METRICS)}, got {list(metrics)}")
+    objective = Objective("paper", weights, window)
+    weights, window = objective.weights, objective.window
+    if window[0] > config.t_final - config.dt + 1e-12:
+        raise ValueError(f"window starts at {window[0]} s, after the {config.t_final:g} s horizon")
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    plants_mod.check(plant)
+    base_gains = _base_gains(gains, ctrls)
+    _check_axes(axes, ctrls, plant, scenario, config)
+    pts = points(axes, sample, n, seed)
+    n_points = len(next(iter(pts.values()))) if pts else 1
+    dtype = np.dtype(jax.numpy.result_type(plant.jbar))
+    n_joints = plants_mod.n_joints(plant)
+
+    programs, row_program, row_substeps, stable = _static_groups(
+        pts, axes, plant, scenario, config, n_points
+    )
+    # The plan: per (controller, program) the rows it runs, in chunks.
+    plan = []
+    for ci, _ in enumerate(ctrls):
+        for pi, _ in enumerate(programs):
+            rows = np.flatnonzero(row_program == pi)
+            size = min(chunk_size, len(rows))
+            plan += [(ci, pi, rows[i : i + size], size) for i in range(0, len(rows), size)]
+    spec = {
+        "axes": [dataclasses.asdict(a) for a in axes],
+        "controllers": [c.name for c in ctrls],
+        "gains": {k: gains_to_dict(v) for k, v in base_gains.items()},
+        "plant": plant,
+        "scenario": scenario,
+        "config": config,
+        "metrics": metrics,
+        "weights": weights,
+        "window": window,
+        "sample": sample,
+        "n": n,
+        "seed": seed,
+        "chunk_size": chunk_size,
+        "dtype": str(dtype),
+        "points": _points_hash(pts),
+    }
+    fingerprint = _fingerprint(spec)
+    chunk_dir = None if out is None else _prepare_out(out, fingerprint, spec, resume)
+
+    n_rows = len(ctrls) * n_points
+    values = {m: np.full(n_rows, np.nan) for m in metrics}
+    diverged = np.zeros(n_rows, bool)
+    t_div = np.full(n_rows, np.nan)
+    bar = progress.Progress(len(plan), desc="sweep") if show_progress else None
+    data_axes = {g: {a.field: pts[a.name] for a in axes if a.group == g} for g in ("plant",)}
+    scen_axes = {a.field: pts[a.name] for a in axes if a.group == "scenario"}
+    gain_axes = {a.field: pts[a.name] for a in axes if a.group == "gains"}
+
+    def compute(ci, pi, rows, size) -> dict:
+        padded = np.concatenate([rows, np.repeat(rows[-1:], size - len(rows))])
+        ctrl = ctrls[ci]
+        data = (
+            _batched(base_gains[ctrl.name], gain_axes, padded, dtype),
+            _batched(plant, data_axes["plant"], padded, dtype),
+            _batched(scenario, scen_axes, padded, dtype),
+        )
+        evaluate = _evaluator(ctrl, programs[pi], window, metrics, weights, n_joints)
+        vals, div, td = jax.device_get(evaluate(data))
+        m = len(rows)
+        chunk = {f"metric_{name}": np.asarray(v[:m], float) for name, v in vals.items()}
+        chunk.update(diverged=np.asarray(div[:m]), t_diverged=np.asarray(td[:m], float))
+        return chunk
+
+    def path_of(k):
+        return None if chunk_dir is None else os.path.join(chunk_dir, f"chunk_{k:06d}.npz")
+
+    def stored(k):
+        path = path_of(k)
+        return _load_chunk(path, fingerprint) if resume and path and os.path.exists(path) else None
+
+    loaded = {k: stored(k) for k in range(len(plan))} if resume else {}
+    try:
+        _run_plan(plan, loaded, compute, path_of, fingerprint, values, diverged, t_div, metrics,
+                  n_points, bar, callback)  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()
+
+    columns = build_columns(
+        axes,
+        pts,
+        ctrls,
+        n_points,
+        values,
+        diverged,
+        t_div,
+        row_substeps,
+        stable,
+    )
+    wall = time.perf_counter() - t_start
+    record = provenance.collect(
+        {**spec, "fingerprint": fingerprint, "programs": [p.as_dict() for p in programs]},
+        seeds=[seed],
+        wall_times={"sweep": wall},
+    )
+    result = SweepResult(
+        columns,
+        axes,
+        metrics,
+        tuple(c.name for c in ctrls),
+        sample,
+        record,
+        len(programs) * len(ctrls),
+        None if out is None else os.path.abspath(out),
+    )
+    if out is not None:
+        result.to_csv(os.path.join(out, "sweep.csv"))
+        result.save_npz(os.path.join(out, "sweep.npz"))
+    return result
