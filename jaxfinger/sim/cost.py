@@ -54,29 +54,18 @@ def cost_terms(
     resolved; `checkpoint` wraps the scan body in `jax.checkpoint`.
     """
     carry0, body, dtype = closed_loop(plant, controller, gains, scenario, config)
-    zero = jnp.zeros((), dtype)
-    terms0 = CostTerms(zero, zero, zero, zero, zero, jnp.asarray(False))
 
     def cost_body(carry, k):
         sim_carry, terms = carry
         sim_carry, rec = body(sim_carry, k)
         w = window_mask(rec.t, *window) * config.dt
-        e = rec.ref[0] - rec.state.q
-        abs_e = jnp.sum(jnp.abs(e))
-        terms = CostTerms(
-            iae=terms.iae + w * abs_e,
-            ise=terms.ise + w * jnp.sum(e**2),
-            itae=terms.itae + w * rec.t * abs_e,
-            effort_abs=terms.effort_abs + w * jnp.sum(jnp.abs(rec.tau)),
-            duration=terms.duration + w,
-            diverged=sim_carry.diverged,
-        )
+        terms = terms.add(rec.t, rec.ref[0] - rec.state.q, rec.tau, w, sim_carry.diverged)
         return (sim_carry, terms), None
 
     if checkpoint:
         cost_body = jax.checkpoint(cost_body)
     steps = jnp.arange(config.n_steps, dtype=jnp.int32)  # int64 counters slow XLA:CPU under x64
-    (_, terms), _ = jax.lax.scan(cost_body, (carry0, terms0), steps)
+    (_, terms), _ = jax.lax.scan(cost_body, (carry0, CostTerms.zeros(dtype)), steps)
     return terms
 
 

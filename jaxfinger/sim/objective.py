@@ -34,6 +34,30 @@ class CostTerms(NamedTuple):
     duration: jax.Array  # s, window length covered
     diverged: jax.Array  # () bool
 
+    @staticmethod
+    def zeros(dtype) -> CostTerms:
+        """Nothing accumulated yet."""
+        zero = jnp.zeros((), dtype)
+        return CostTerms(zero, zero, zero, zero, zero, jnp.asarray(False))
+
+    def add(self, t, e, tau, w, diverged) -> CostTerms:
+        """The integrals after the control instant `t` (s) of weight `w` (s: `dt` or 0).
+
+        Args:
+          t: () s; e: (n,) rad, tracking error `q_r - q`; tau: (n,) N m, applied torque.
+          w: () s, the rectangle-rule weight (`dt` inside the window, 0 outside).
+          diverged: () bool, the rollout's divergence flag after this step.
+        """
+        abs_e = jnp.sum(jnp.abs(e))
+        return CostTerms(
+            iae=self.iae + w * abs_e,
+            ise=self.ise + w * jnp.sum(e**2),
+            itae=self.itae + w * t * abs_e,
+            effort_abs=self.effort_abs + w * jnp.sum(jnp.abs(tau)),
+            duration=self.duration + w,
+            diverged=diverged,
+        )
+
 
 @dataclasses.dataclass(frozen=True)
 class Objective:

@@ -3,9 +3,9 @@
     s = summary_terms(plant, ctrl, gains, scenario, resolved_config)     # pure, vmap-able
     metric_values(s, ("paper", "mse", "peak_torque"), n_joints=1)        # {name: ()}
 
-The same scan as the cost path (`jaxfinger.sim.cost.cost_terms`, the same `CostTerms` in the
-same order of operations, so the objectives agree to rounding), accumulating in addition the
-peak `|tau|`, the peak `|e|` over the window and the time the rollout diverged. A sweep
+The same scan as the cost path (`jaxfinger.sim.cost.cost_terms`, the same `CostTerms.add`; the
+tests check that the objectives agree to 1e-12), accumulating in addition the peak `|tau|`, the
+peak `|e|` over the window and the time the rollout diverged. A sweep
 (`jf.sweep`) evaluates it for every point.
 """
 
@@ -52,29 +52,19 @@ def summary_terms(
     """Scan the closed loop over `config` (resolved) and summarise it over `window` (pure)."""
     carry0, body, dtype = closed_loop(plant, controller, gains, scenario, config)
     zero = jnp.zeros((), dtype)
-    terms0 = CostTerms(zero, zero, zero, zero, zero, jnp.asarray(False))
 
     def summary_body(carry, k):
         sim_carry, terms, peak, max_e = carry
         sim_carry, rec = body(sim_carry, k)
         inside = window_mask(rec.t, *window)
-        w = inside * config.dt
         e = rec.ref[0] - rec.state.q
-        abs_e = jnp.sum(jnp.abs(e))
-        terms = CostTerms(
-            iae=terms.iae + w * abs_e,
-            ise=terms.ise + w * jnp.sum(e**2),
-            itae=terms.itae + w * rec.t * abs_e,
-            effort_abs=terms.effort_abs + w * jnp.sum(jnp.abs(rec.tau)),
-            duration=terms.duration + w,
-            diverged=sim_carry.diverged,
-        )
+        terms = terms.add(rec.t, e, rec.tau, inside * config.dt, sim_carry.diverged)
         peak = jnp.where(inside, jnp.maximum(peak, jnp.max(jnp.abs(rec.tau))), peak)
         max_e = jnp.where(inside, jnp.maximum(max_e, jnp.max(jnp.abs(e))), max_e)
         return (sim_carry, terms, peak, max_e), None
 
     steps = jnp.arange(config.n_steps, dtype=jnp.int32)
-    init = (carry0, terms0, zero, zero)
+    init = (carry0, CostTerms.zeros(dtype), zero, zero)
     (sim_carry, terms, peak, max_e), _ = jax.lax.scan(summary_body, init, steps)
     return Summary(terms, peak, max_e, sim_carry.t_diverged)
 
