@@ -312,7 +312,7 @@ def claims_markdown(cl: Sequence[Claim], res: Results, pso_status: str) -> str:
         f"{list(res.seeds)}, Table 1 gains, dtype "
         f"{jnp.result_type(res.plant.jbar)}{' (quick run)' if s.quick else ''}.",
         "Each verdict is computed from the results by the rule in its row (the rules are "
-        "constants in `jaxfinger/experiments.py`; none was changed after seeing the verdict it "
+        "constants in `jaxfinger/paper/rules.py`; none was changed after seeing the verdict it "
         "decides). The plant is never tuned to make a claim hold.",
         "",
         f"**Step disturbance.** The paper's -5 N m exceeds this plant's "

@@ -146,8 +146,8 @@ def shard_evaluate(
         to a multiple of the device count (padding rows repeat the last row), placed with
         :func:`particle_sharding`, evaluated by ``jax.jit(batched_fn)``, and the padding rows
         are dropped. It can be called eagerly or inside ``jit`` (e.g. as the ``evaluate``
-        argument of :func:`jaxfinger.pso.minimize`). Build it once and reuse it: it is a static
-        argument there, and a new wrapper means a new compilation.
+        argument of :func:`jaxfinger.optim.pso.minimize`). Build it once and reuse it: it is a
+        static argument there, and a new wrapper means a new compilation.
     """
     mesh = particle_mesh() if mesh is None else mesh
     n_devices = mesh.devices.size
