@@ -50,7 +50,7 @@ import jaxfinger as jf  # noqa: E402
 
 PAPER = {"n_particles": 20, "n_iterations": 30}
 LARGE = {"n_particles": 4096, "n_iterations": 100}
-W_START, W_END, C1, C2, V_MAX_FRAC = 0.9, 0.4, 0.8, 0.5, 0.2  # jf.pso.PSOParams defaults
+W_START, W_END, C1, C2, V_MAX_FRAC = 0.9, 0.4, 0.8, 0.5, 0.2  # jf.pso.PAPER_PARAMS
 
 
 def parse_args(argv=None):
@@ -145,6 +145,7 @@ def run_jaxfinger(args, f, lower, upper, log, n_particles, n_iterations, seeds) 
             key=jax.random.PRNGKey(seed),
             n_particles=n_particles,
             n_iterations=n_iterations,
+            params=jf.pso.PSOParams(W_START, W_END, C1, C2, V_MAX_FRAC),  # the paper's
             scale=log,
             evaluate=evaluate,
         )

@@ -111,7 +111,8 @@ def test_a_change_below_the_noise_floor_is_not_an_improvement():
 
 
 def test_box_faces_are_detected_in_search_coordinates():
-    space = tuning.search_space("ndo_pid")  # kp [1, 1e4] log, kd [0.1, 300] log, K [5, 500] log
+    bounds = {"kp": (1.0, 1e4), "kd": (0.1, 300.0), "K": (5.0, 500.0)}  # explicit, log10
+    space = tuning.search_space("ndo_pid", bounds=bounds)
     faces = tuning.on_faces(space, np.array([9995.0, 10.0, 5.0]))
     assert faces == {"kp": "upper", "K": "lower"}
     assert tuning.on_faces(space, np.array([9000.0, 10.0, 6.0])) == {}

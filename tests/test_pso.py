@@ -53,9 +53,10 @@ def assert_results_equal(a: pso.PSOResult, b: pso.PSOResult):
 @pytest.mark.parametrize(
     "f, lo, hi, x_star, n_particles, n_iterations, f_tol, x_tol",
     [
-        # Budgets and tolerances chosen from 200 seeds: the worst seed reached f = 8e-10
-        # (sphere), 2e-3 (Rosenbrock) and 3e-2 (Rastrigin, whose nearest local minima are at
-        # f ~ 1, so f < 0.1 means the global basin was found).
+        # Budgets and tolerances chosen from 200 seeds with the default params: the worst seed
+        # reached f = 9e-8 (sphere), 3e-6 (Rosenbrock) and 1e-8 (Rastrigin, whose nearest
+        # local minima are at f ~ 1, so f < 0.1 means the global basin was found; with
+        # PAPER_PARAMS one seed in 200 ended in one, f = 0.995).
         (sphere, -5.0, 5.0, SPHERE_CENTRE, 20, 60, 1e-6, 1e-3),
         (rosenbrock, -2.0, 2.0, jnp.array([1.0, 1.0]), 30, 150, 1e-2, 1e-1),
         (rastrigin, -5.12, 5.12, jnp.zeros(2), 40, 80, 1e-1, 5e-2),
@@ -439,3 +440,75 @@ def test_bad_inputs_raise_value_error_naming_the_parameter(kwargs, match):
 def test_f_returning_a_non_scalar_raises():
     with pytest.raises(ValueError, match="scalar"):
         pso.minimize(lambda x: x, -jnp.ones(2), jnp.ones(2), key=jax.random.key(0), n_iterations=2)
+
+
+# -- hyperparameter sets ------------------------------------------------------------------------
+
+
+def test_paper_params_are_the_papers_and_reproduce_the_old_default_bit_for_bit():
+    # Pei & Cheng 2025 Sec. 4: inertia 0.9 -> 0.4, c1 = 0.8, c2 = 0.5 (clamp 0.2: ours).
+    assert pso.PAPER_PARAMS == (0.9, 0.4, 0.8, 0.5, 0.2)
+    assert pso.CONSTRICTION_PARAMS == (0.7298, 0.7298, 1.49618, 1.49618, 0.2)
+    assert pso.DEFAULT_PARAMS == pso.PSOParams() == (0.9, 0.4, 1.49618, 1.49618, 0.2)
+    # Clerc-Kennedy: chi = 2 / |2 - phi - sqrt(phi^2 - 4 phi)| with phi = 4.1; c = chi phi / 2.
+    phi = 4.1
+    chi = 2.0 / abs(2.0 - phi - np.sqrt(phi**2 - 4.0 * phi))
+    np.testing.assert_allclose(pso.CONSTRICTION_PARAMS.w_start, chi, atol=5e-5)
+    np.testing.assert_allclose(pso.CONSTRICTION_PARAMS.c1, chi * phi / 2.0, atol=5e-5)
+    lo, hi = -5.0 * jnp.ones(3), 5.0 * jnp.ones(3)
+    kwargs = dict(key=jax.random.key(4), n_particles=10, n_iterations=8)
+    old = pso.minimize(sphere, lo, hi, params=pso.PSOParams(0.9, 0.4, 0.8, 0.5, 0.2), **kwargs)
+    assert_results_equal(pso.minimize(sphere, lo, hi, params=pso.PAPER_PARAMS, **kwargs), old)
+    new = pso.minimize(sphere, lo, hi, **kwargs)  # the default moves the swarm differently
+    assert not np.array_equal(new.history.positions[1:], old.history.positions[1:])
+
+
+def _shifted_rastrigin(x, o):
+    return rastrigin(x - o)
+
+
+def _shifted_bowl(x, o):
+    return bowl(x - o)
+
+
+def test_default_params_converge_on_2d_rastrigin():
+    """16 swarms; budget from 400 seeds (6 % of seeds end in a local minimum, f ~ 1, with the
+    default params, 14 % with PAPER_PARAMS; median f = 4e-7)."""
+    keys = jax.random.split(jax.random.key(11), 16)
+    o = jnp.array([1.3, -0.7])  # off-centre optimum: no help from a bias to the box centre
+    lo, hi = -5.12 * jnp.ones(2), 5.12 * jnp.ones(2)
+    r = pso.minimize_batch(
+        _shifted_rastrigin, lo, hi, keys=keys, data=(o,), n_particles=20, n_iterations=60
+    )
+    best = np.asarray(r.best_fitness)
+    assert np.median(best) < 1e-4
+    found = best < 0.5  # the global basin (the nearest local minima have f ~ 1)
+    assert np.sum(found) >= 14
+    np.testing.assert_allclose(
+        np.asarray(r.best_position)[found], np.broadcast_to(o, (int(np.sum(found)), 2)), atol=1e-2
+    )
+
+
+def test_default_params_beat_the_papers_on_30d_sphere_at_equal_budget():
+    # The measured reason for the default (benchmarks/pso_functions.py): in 30-D the paper's
+    # small c1 = 0.8, c2 = 0.5 stall. Every default swarm ends below every paper swarm.
+    keys = jax.random.split(jax.random.key(123), 8)
+    o = jnp.linspace(-2.0, 2.0, 30)
+    both = pso.PSOParams(
+        *[
+            jnp.array([d] * 8 + [p] * 8)
+            for d, p in zip(pso.DEFAULT_PARAMS, pso.PAPER_PARAMS, strict=True)
+        ]
+    )
+    res = pso.minimize_batch(
+        _shifted_bowl,
+        -5.12 * jnp.ones(30),
+        5.12 * jnp.ones(30),
+        keys=jnp.concatenate([keys, keys]),
+        data=(o,),
+        n_particles=20,
+        n_iterations=100,
+        params=both,
+    )
+    best = np.asarray(res.best_fitness)
+    assert np.max(best[:8]) < np.min(best[8:])

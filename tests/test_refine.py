@@ -238,10 +238,123 @@ def test_bad_inputs_raise_value_errors_naming_the_parameter():
     with pytest.raises(ValueError, match="n_steps"):
         refine.refine(toy_cost, g, SPACE, n_steps=0)
     with pytest.raises(ValueError, match="k1"):
-        refine.refine(toy_cost, NFTSM.gains(k1=1000.0), SPACE, n_steps=2)
+        refine.refine(toy_cost, NFTSM.gains(k1=1e4), SPACE, n_steps=2)  # box: k1 in [1, 1e3]
     with pytest.raises(ValueError, match="also tuned"):
         refine.refine(toy_cost, g, SPACE, n_steps=2, smoothing=refine.Smoothing(gain="beta"))
     with pytest.raises(ValueError, match="not a gain"):
         refine.refine(toy_cost, g, SPACE, n_steps=2, smoothing=refine.Smoothing(gain="zeta"))
     with pytest.raises(ValueError, match="resume"):
         refine.refine(toy_cost, g, SPACE, n_steps=2, resume=True)
+
+
+# --- L-BFGS with a line search ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("param", ["logit", "box"])
+def test_lbfgs_converges_to_the_minimum_of_a_log_space_quadratic(param):
+    """toy_cost is a quadratic in log10 gains with its minimum inside the box: L-BFGS finds it
+    in a few steps (Adam needs about 200 at its best rate)."""
+    gains0 = NFTSM.gains(beta=0.5, k1=2.0, K=400.0)
+    res = refine.refine(
+        toy_cost, gains0, SPACE, optimizer="lbfgs", n_steps=15, parametrization=param
+    )
+    assert res.optimizer == "lbfgs" and res.improved
+    for name, value in TOY_OPT.items():
+        assert float(getattr(res.gains, name)) == pytest.approx(value, rel=1e-6), (param, name)
+    assert res.true_cost_after < 1e-12 * res.true_cost_before
+
+
+def test_lbfgs_box_projection_stops_on_the_face_the_minimum_lies_beyond():
+    """Minimum of k1 a decade beyond the box's upper face: projected L-BFGS ends on the face,
+    the other gains at their interior optimum."""
+    upper = SPACE.upper[SPACE.names.index("k1")]
+
+    def beyond(gains):
+        return toy_cost(gains._replace(k1=gains.k1 * TOY_OPT["k1"] / (10 * upper)))
+
+    res = refine.refine(
+        beyond, NFTSM.default_gains, SPACE, optimizer="lbfgs", n_steps=20, parametrization="box"
+    )
+    assert float(res.gains.k1) == pytest.approx(upper, rel=1e-9)
+    assert float(res.gains.beta) == pytest.approx(TOY_OPT["beta"], rel=1e-4)
+    assert float(res.gains.K) == pytest.approx(TOY_OPT["K"], rel=1e-4)
+
+
+def test_lbfgs_line_search_differentiates_in_forward_mode():
+    """The line search's `jax.value_and_grad` of the loss runs the custom VJP (forward-mode
+    values), which equals reverse mode."""
+    base = tuning.as_float_gains(NFTSM.default_gains)
+    loss = lambda y, s, b, d: toy_cost(tuning.to_gains(SPACE, refine.from_box(SPACE, y), b))  # noqa: E731
+    fn = refine._forward_fn(loss, None, base, ())
+    y = jnp.asarray([0.3, 0.6, 0.2])
+    np.testing.assert_allclose(
+        jax.grad(fn)(y), jax.grad(lambda yy: loss(yy, None, base, ()))(y), rtol=1e-12
+    )
+
+
+@pytest.mark.slow
+def test_lbfgs_never_returns_worse_than_its_start_on_a_rollout(plant, scen):
+    """Real rollout (0.3 s), the sign-reaching NFTSM (phi = 0, rough): whatever L-BFGS does, the
+    returned true cost is the start's or lower, and equals an independent evaluation."""
+    cost = jf.make_cost(plant, NFTSM, scen, t_final=0.3)
+    gains0 = NFTSM.default_gains
+    res = refine.refine(
+        cost,
+        gains0,
+        SPACE,
+        optimizer="lbfgs",
+        n_steps=4,
+        gradient="autodiff",
+        parametrization="box",
+    )
+    assert res.optimizer == "lbfgs"
+    assert res.true_cost_after <= res.true_cost_before
+    np.testing.assert_allclose(res.true_cost_after, float(cost(res.gains)), rtol=1e-10)
+
+
+def test_lbfgs_resume_after_interrupt_equals_uninterrupted(tmp_path):
+    gains0 = NFTSM.gains(beta=0.5, k1=2.0, K=400.0)
+    kw = dict(optimizer="lbfgs", n_steps=8, parametrization="box")
+    full = refine.refine(toy_cost, gains0, SPACE, **kw)
+    path = os.fspath(tmp_path / "lbfgs.npz")
+
+    def interrupt_at_3(k, info):
+        if k == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        refine.refine(toy_cost, gains0, SPACE, checkpoint_path=path, callback=interrupt_at_3, **kw)
+    resumed = refine.refine(toy_cost, gains0, SPACE, checkpoint_path=path, resume=True, **kw)
+    np.testing.assert_array_equal(resumed.y, full.y)
+    assert resumed.true_cost_after == full.true_cost_after
+    for a, b in zip(resumed.history, full.history, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="optimizer"):  # an Adam run cannot resume it
+        refine.refine(
+            toy_cost,
+            gains0,
+            SPACE,
+            n_steps=8,
+            checkpoint_path=path,
+            resume=True,
+            parametrization="box",
+        )
+
+
+def test_bad_optimizer_names_raise_value_errors():
+    g = NFTSM.default_gains
+    with pytest.raises(ValueError, match="optimizer must be one of"):
+        refine.refine(toy_cost, g, SPACE, optimizer="bfgs", n_steps=2)
+    with pytest.raises(ValueError, match="smoothed"):
+        refine.refine(toy_cost, g, SPACE, optimizer="lbfgs", gradient="smoothed", n_steps=2)
+    with pytest.raises(ValueError, match="learning_rate"):
+        refine.refine(toy_cost, g, SPACE, optimizer=optax.sgd(0.1), learning_rate=0.1, n_steps=2)
+    with pytest.raises(ValueError, match="optimizer must be one of"):  # before any PSO work
+        tuning.tune(
+            "finger",
+            NFTSM,
+            jf.scenarios.gaussian_noise(seed=0),
+            key=jax.random.PRNGKey(0),
+            optimizer="newton",
+            refine_steps=1,
+        )

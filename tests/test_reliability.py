@@ -595,7 +595,7 @@ def test_interrupted_reproduce_leaves_a_partial_manifest_and_no_provenance(tmp_p
         (out / name).write_text("old")
     (tmp_path / "outside.txt").write_text("not ours")
 
-    def interrupted(out_dir, s, *, command, pso, written):
+    def interrupted(out_dir, s, *, command, pso, written, equal_effort=None):
         path = os.path.join(out_dir, "fig07_tracking.png")
         with open(path, "w") as fh:
             fh.write("new")
@@ -790,7 +790,7 @@ def test_force_over_an_old_result_set_removes_only_its_provenance(tmp_path, monk
     (out / "provenance.json").write_text(json.dumps({"environment": {"jaxfinger": "0.0.9"}}))
     (out / "fig07_tracking.png").write_text("old, unknown origin")
 
-    def interrupted(out_dir, s, *, command, pso, written):
+    def interrupted(out_dir, s, *, command, pso, written, equal_effort=None):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(paper, "reproduce", interrupted)

@@ -46,6 +46,22 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="run the PSO experiment (Figs. 5-6; default: yes unless --quick)",
     )
     pso.add_argument("--no-pso", dest="pso", action="store_false", help="skip the PSO experiment")
+    ee = p.add_mutually_exclusive_group()
+    ee.add_argument(
+        "--equal-effort",
+        dest="equal_effort",
+        action="store_true",
+        default=None,
+        help="ours, not the paper's: tune the four controllers with equal effort (PSO 20 x 30, "
+        "robust objective on 8 noise seeds) and compare them on 16 held-out seeds, with 95%% "
+        "confidence intervals (table_equal_effort.csv; default: yes unless --quick)",
+    )
+    ee.add_argument(
+        "--no-equal-effort",
+        dest="equal_effort",
+        action="store_false",
+        help="skip the equal-effort comparison",
+    )
     p.add_argument(
         "--force",
         action="store_true",
@@ -83,7 +99,14 @@ def run(args) -> int:
     status = "partial"
     manifest.begin(out, "reproduce", previous, argv=command, provenance_names=_MARKERS)
     try:
-        rep = paper.reproduce(out, s, command=command, pso=args.pso, written=written)
+        rep = paper.reproduce(
+            out,
+            s,
+            command=command,
+            pso=args.pso,
+            written=written,
+            equal_effort=getattr(args, "equal_effort", None),
+        )
         status = "complete"
     finally:
         # Interrupted: the manifest lists what was written and says "partial"; the provenance,
@@ -93,4 +116,7 @@ def run(args) -> int:
     print(f"wrote {len(rep.files)} files and {manifest.MANIFEST} to {out}")
     for c in rep.claims:
         print(f"  claim {c.number:<4} {c.verdict:<15} {c.claim}")
+    if rep.equal_effort is not None:
+        ranking = " < ".join(rep.equal_effort.ranking)
+        print(f"  ours: tuned with equal effort, by held-out MSE {ranking}")
     return 0

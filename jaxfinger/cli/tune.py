@@ -73,7 +73,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--controller", required=True, help="ndo_nftsm, ndo_erlsmc, na_smc, ndo_pid")
-    p.add_argument("--plant", default="finger", help="plant preset (default: finger)")
+    p.add_argument(
+        "--plant",
+        default="finger",
+        help="plant preset (default: finger; tendon-level: finger_tendon, finger3_tendon)",
+    )
     p.add_argument(
         "--scenario",
         default=None,
@@ -94,8 +98,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--single-seed",
         action="store_true",
-        help="tune on the one noise realisation of --seed (the paper's setting; same as "
-        "--noise-seeds 1 --validation-seeds 0)",
+        help="tune on the one noise realisation of --seed with the paper's PSO "
+        "(c1 = 0.8, c2 = 0.5, inertia 0.9 -> 0.4: jf.pso.PAPER_PARAMS) (the paper's setting; "
+        "otherwise the same as --noise-seeds 1 --validation-seeds 0)",
     )
     p.add_argument(
         "--holdout-seeds",
@@ -144,6 +149,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "controllers; 1e-2 was the former default)",
     )
     p.add_argument(
+        "--optimizer",
+        default="adam",
+        choices=("adam", "lbfgs"),
+        help="refinement optimizer: adam (--learning-rate) or lbfgs (L-BFGS with a line "
+        "search, for smooth costs: NA-SMC, NDO-PID, NDO-ERLSMC; falls back to Adam where "
+        "--gradient auto finds the cost rough) (default adam)",
+    )
+    p.add_argument(
         "--gradient",
         default="auto",
         choices=("auto", "autodiff", "smoothed"),
@@ -178,6 +191,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=None,
         help="refinement: anneal the reaching boundary layer phi from this width to its "
         "true value (NFTSM / NA-SMC only)",
+    )
+    p.add_argument(
+        "--per-joint",
+        action="store_true",
+        help="tune each gain per joint on the plant's joints (finger3: beta[0..2], k1[0..2], "
+        "... = 9 numbers; gains become one value per joint in best_gains.json); needs a plant "
+        "with >= 2 joints",
     )
     p.add_argument("--seed", type=int, default=0, help="PSO key and noise seed (default 0)")
     p.add_argument("--t-final", type=float, default=6.0, help="horizon, s (default 6)")
@@ -223,8 +243,9 @@ def _validate(args) -> None:
 
     if args.controller not in controllers.NAMES:
         raise CLIError(f"unknown controller {args.controller!r}; valid: {list(controllers.NAMES)}")
-    if args.plant not in plants.PRESETS:
-        raise CLIError(f"unknown plant {args.plant!r}; valid: {sorted(plants.PRESETS)}")
+    valid_plants = sorted(plants.PRESETS) + list(plants.TENDON_PRESETS)
+    if args.plant not in valid_plants:
+        raise CLIError(f"unknown plant {args.plant!r}; valid: {valid_plants}")
     if args.robust and args.scenario is not None:
         raise CLIError("--scenario and --robust are mutually exclusive")
     if args.scenario is not None and args.scenario not in scenarios.PRESETS:
@@ -280,6 +301,11 @@ def _validate(args) -> None:
             raise CLIError(f"--phi: controller {args.controller} has no gain phi")
         if not (math.isfinite(args.phi) and args.phi >= 0):
             raise CLIError(f"--phi must be a finite number >= 0, got {args.phi}")
+    if args.per_joint and plants.n_joints(plants.get(args.plant)) < 2:
+        raise CLIError(
+            f"--per-joint needs a plant with >= 2 joints; {args.plant} has 1 (its gains are "
+            "already per joint): use --plant finger3"
+        )
     if args.smooth_phi is not None:
         gains = controllers.get(args.controller).default_gains
         if "phi" not in gains._fields:
@@ -371,9 +397,9 @@ def _run(args, out: str, written: list[str]) -> int:
     import jax
 
     from .. import controllers, paper
-    from ..dynamics import plants
+    from ..dynamics import models, plants
     from ..io import files, provenance
-    from ..optim import refine, tuning
+    from ..optim import pso, refine, tuning
     from ..plotting import tuning as tuning_plots
     from ..sim import metrics, rollout, scenarios
     from ..sim.batch import as_batch
@@ -422,13 +448,16 @@ def _run(args, out: str, written: list[str]) -> int:
         validation_seeds=validation_seeds,
         finalists=args.finalists,
         base_gains=None if args.phi is None else tuning.boundary_layer_gains(ctrl, args.phi),
+        per_joint=bool(getattr(args, "per_joint", False)) or None,
         gradient=args.gradient,
+        optimizer=args.optimizer,
         parametrization=args.parametrization,
         smoothing_scale=args.smoothing_scale,
         **seed_kwargs,
         key=jax.random.PRNGKey(args.seed),
         n_particles=args.particles,
         n_iterations=args.iterations,
+        params=pso.PAPER_PARAMS if args.single_seed else None,  # None: tune's default
         refine_steps=args.refine_steps,
         progress=not args.quiet,
         checkpoint_dir=os.path.join(out, "checkpoints"),
@@ -466,7 +495,7 @@ def _run(args, out: str, written: list[str]) -> int:
 
     # Metrics of each gain set on the first scenario (its true plant), Table 3 style.
     cfg = res.problem.config
-    first_plant = jax.tree.map(lambda x: x[0], batch.plant)._replace(jbar=plant.jbar)
+    first_plant = models.with_nominal(jax.tree.map(lambda x: x[0], batch.plant), plant.jbar)
     first_scen = jax.tree.map(lambda x: x[0], batch.scenario)
     candidates = {"table1": ctrl.default_gains, "pso": pso_gains}
     if res.refine_result is not None or res.selected != "pso":
@@ -489,7 +518,10 @@ def _run(args, out: str, written: list[str]) -> int:
         }
 
     best = controllers.gains_to_dict(res.gains)
-    provenance.atomic_write_json(path("best_gains.json"), {k: float(v) for k, v in best.items()})
+    provenance.atomic_write_json(  # per-joint gains: a list, one number per joint
+        path("best_gains.json"),
+        {k: [float(e) for e in v] if isinstance(v, list) else float(v) for k, v in best.items()},
+    )
     hist = res.pso_result.history
     files.atomic_write_text(path("history.csv"), _history_csv(names, hist))
     arrays = {
@@ -631,10 +663,13 @@ def _summary(args, res, table, labels, wall, scenario_desc) -> str:
     lines += ["", "MSE, MAE and chattering on the first scenario: " + labels[0] + ".", ""]
     names = list(res.space.names)
     pso_x = np.asarray(res.pso_result.best_position, dtype=float)
+    from ..optim.space import from_gains
+
+    final_x = np.asarray(from_gains(res.space, res.gains), dtype=float)
     lines += ["| gain | range | PSO | final |", "|---|---|---|---|"]
     for i, n in enumerate(names):
         lo, hi = res.space.lower[i], res.space.upper[i]
-        final = float(np.asarray(getattr(res.gains, n)))
+        final = float(final_x[i])
         scale = " (log)" if res.space.log[i] else ""
         lines.append(f"| {n} | [{lo:g}, {hi:g}]{scale} | {pso_x[i]:.6g} | {final:.6g} |")
     lines += ["", "Refinement: " + ("not run (--refine-steps 0)" if rr is None else rr.message)]
@@ -642,7 +677,8 @@ def _summary(args, res, table, labels, wall, scenario_desc) -> str:
         lines += [
             "",
             f"Refinement gradient: {rr.gradient} ({rr.gradient_reason}); parametrization "
-            f"{rr.parametrization}; steps accepted on the {rr.criterion} batch.",
+            f"{rr.parametrization}; optimizer {rr.optimizer}; steps accepted on the "
+            f"{rr.criterion} batch.",
         ]
     if res.finalists:
         lines += [

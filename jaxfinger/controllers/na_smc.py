@@ -61,18 +61,30 @@ BOUNDS = {
     "spread": NONNEGATIVE,
 }
 
+# Widened (issue 14): in the former [1, 100] x [1e-3, 10] x [0.01, 100] box the robust-tuned
+# optima sat on faces (gamma1 1.01e-3-1.02e-3; c 99.65, eta 99.7); in a box 10-100x wider they
+# are interior, c 70-102, gamma1 1.8e-4-2.1e-4, eta 152-175, held-out cost 3-9x lower (20 x 20
+# PSO, 8 seeds, 2 s). Ceilings: c dt = 1 at 1e3 (the control rate); gamma1 >= 1e-5 keeps the
+# weight step per control period dt / gamma1 <= 100 (unit s h); eta 1e3 rad/s^2 times Jbar
+# (3.68e-4 kg m^2) is 0.37 N m of switching torque, 40 % of the 0.9 N m torque limit.
 SEARCH_SPACE = {
-    "c": SearchRange(1.0, 100.0, log=True),
-    "gamma1": SearchRange(1e-3, 10.0, log=True),
-    "eta": SearchRange(0.01, 100.0, log=True),
+    "c": SearchRange(1.0, 1e3, log=True),
+    "gamma1": SearchRange(1e-5, 10.0, log=True),
+    "eta": SearchRange(0.01, 1e3, log=True),
 }
 
 
+def _per_node(gain):
+    """A gain `()` or `(n,)` as `(1,)` or `(n, 1)`: broadcast against `(n, N_NODES)` arrays."""
+    return jnp.expand_dims(jnp.asarray(gain), -1)
+
+
 def features(gains: NASMCGains, e, ed):
-    """RBF activations `h`, (n, N_NODES), for per-joint inputs `(e, e')`."""
-    centres = gains.spread * jnp.asarray(_NODE_PATTERN, dtype=jnp.result_type(e))
+    """RBF activations `h`, (n, N_NODES), for per-joint inputs `(e, e')`; `spread`, `width`
+    scalars or one per joint."""
+    centres = _per_node(gains.spread) * jnp.asarray(_NODE_PATTERN, dtype=jnp.result_type(e))
     dist2 = (e[:, None] - centres) ** 2 + (ed[:, None] - centres) ** 2
-    return jnp.exp(-dist2 / (2.0 * gains.width**2))
+    return jnp.exp(-dist2 / (2.0 * _per_node(gains.width) ** 2))
 
 
 def make(adaptation: str = "divide") -> Controller:
@@ -92,7 +104,7 @@ def make(adaptation: str = "divide") -> Controller:
         tau = nominal.jbar * (obs.qdd_ref + gains.c * ed - f_hat + switching)
         tau = saturate(tau, nominal)
         rate = 1.0 / gains.gamma1 if adaptation == "divide" else gains.gamma1
-        weights = state.weights - nominal.dt * rate * s[:, None] * h
+        weights = state.weights - nominal.dt * _per_node(rate) * s[:, None] * h
         return ControlOutput(tau, -nominal.jbar * f_hat, s), NASMCState(weights)
 
     return Controller(

@@ -32,9 +32,13 @@ class ERLSMCGains(NamedTuple):
 BOUNDS = {"c": POSITIVE, "k": NONNEGATIVE, "eps": NONNEGATIVE, "delta": POSITIVE, "K": POSITIVE}
 
 # Analogue of the paper's (beta, k1, K): surface, linear reaching gain, observer.
+# c, k widened from [1, 100] (issue 14): robust-tuned optima sat at 87-100 (c, k >= 99.6 in
+# single-seed tuning); in [1, 1e4] they are c 100-122, k 91-117 (20 x 20 PSO, 8 seeds, 2 s).
+# Ceiling 1e3 = 1/dt: the rates c, k of the surface and reaching law reach the control rate
+# (c dt = 1), far above the 226 rad/s tendon resonance the rigid model ignores.
 SEARCH_SPACE = {
-    "c": SearchRange(1.0, 100.0, log=True),
-    "k": SearchRange(1.0, 100.0, log=True),
+    "c": SearchRange(1.0, 1e3, log=True),
+    "k": SearchRange(1.0, 1e3, log=True),
     "K": SearchRange(5.0, 500.0, log=True),
 }
 

@@ -52,9 +52,13 @@ BOUNDS = {
 }
 
 # The paper tunes beta, k1 and K (Sec. 4). Ranges: ASSUMPTION, a decade or more around Table 1.
+# k1 widened from [1, 100] (issue 14): in [1, 1e4] robust tuning puts k1 at 471-9,019 (held-out
+# cost 3-16 % lower; 20 x 20 PSO, 8 seeds, 2 s). Ceiling 1e3 = 1/dt: beyond it the discrete
+# linear reaching step k1 dt overshoots s = 0 every control period. The paper's reproduction
+# keeps [1, 100] (jaxfinger/paper/pso.py passes it).
 SEARCH_SPACE = {
     "beta": SearchRange(1e-3, 1.0, log=True),
-    "k1": SearchRange(1.0, 100.0, log=True),
+    "k1": SearchRange(1.0, 1e3, log=True),
     "K": SearchRange(5.0, 500.0, log=True),
 }
 

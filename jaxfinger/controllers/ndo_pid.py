@@ -43,9 +43,14 @@ class PIDState(NamedTuple):
 
 BOUNDS = {"kp": NONNEGATIVE, "ki": NONNEGATIVE, "kd": NONNEGATIVE, "K": POSITIVE}
 
+# Widened (issue 14): in [1, 1e4] x [0.1, 300] the robust-tuned optima sat on faces (kp
+# 9,992-10,000; kd 299.5); in a [1, 1e6] x [0.1, 3e3] box they are interior, kp 1.29e4-1.38e4,
+# kd 67-85 (20 x 20 PSO, 8 seeds, 2 s; docs/tuning.md). Ceilings: sqrt(kp) = 316 rad/s at 1e5
+# is above the 226 rad/s (36 Hz) tendon resonance (kp dt^2 = 0.1 at dt = 1 ms); kd dt = 1 at
+# 1e3, half the kd dt < 2 sampling limit of the derivative term.
 SEARCH_SPACE = {
-    "kp": SearchRange(1.0, 1e4, log=True),
-    "kd": SearchRange(0.1, 300.0, log=True),
+    "kp": SearchRange(1.0, 1e5, log=True),
+    "kd": SearchRange(0.1, 1e3, log=True),
     "K": SearchRange(5.0, 500.0, log=True),
 }
 

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..controllers.base import Controller
-from ..dynamics import plants as plants_lib
+from ..dynamics import models
 from ..dynamics.plants import Plant
 from ..sim import scenarios
 from ..sim.batch import ScenarioBatch, as_batch, batch_size, index
@@ -72,7 +72,7 @@ class Fitness:
                 self.objective.window,
                 self.checkpoint,
             )
-            return self.objective.value(terms, plants_lib.n_joints(plant))
+            return self.objective.value(terms, models.n_joints(plant))
 
         self.controller.validate(gains)
         return jax.vmap(one)(batch.plant, batch.scenario)
@@ -215,7 +215,7 @@ def make_objective(
     n = batch_size(batch)
     # The controllers' model is the nominal plant's: every true plant carries its jbar.
     jbar = jnp.broadcast_to(jnp.asarray(plant.jbar), (n, *np.shape(plant.jbar)))
-    batch = batch._replace(plant=batch.plant._replace(jbar=jbar))
+    batch = batch._replace(plant=models.with_nominal(batch.plant, jbar))
     cfg = _resolve_for_batch(plant, batch, config_of(config, settings))
     fitness = Fitness(controller, space, cfg, objective, aggregate, float(alpha), bool(checkpoint))
     return Problem(fitness, TuningData(base_gains, batch), plant)
@@ -227,14 +227,14 @@ def _resolve_for_batch(plant: Plant, batch: ScenarioBatch, config: SimConfig) ->
     true_plants, seen = [], set()
     for i in range(batch_size(batch)):
         scenarios.check(index(batch.scenario, i), cfg.dt)
-        true_plant = plants_lib.scale_inertia(
+        true_plant = models.scale_inertia(
             index(batch.plant, i), index(batch.scenario.inertia_scale, i)
         )
-        fingerprint = tuple(np.asarray(x).tobytes() for x in true_plant)
+        fingerprint = tuple(np.asarray(x).tobytes() for x in jax.tree.leaves(true_plant))
         if fingerprint in seen:  # stability checks are costly (eigenvalues): once per plant
             continue
         seen.add(fingerprint)
-        if plants_lib.is_rigid(true_plant) != cfg.rigid:
+        if models.is_rigid(true_plant) != cfg.rigid:
             raise ValueError(
                 f"scenario {i} of the batch has a {'rigid' if cfg.rigid else 'flexible'} "
                 "nominal plant but a different true transmission; all plants must agree"

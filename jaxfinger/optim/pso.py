@@ -9,8 +9,15 @@ Global-best PSO (Kennedy & Eberhart 1995) with a linearly decreasing inertia wei
     v_i  <- clip(v_i, -v_max, v_max),                        v_max = v_max_frac (upper - lower)
     x_i  <- x_i + v_i, then the bound handling (reflect, clip or random)
 
-where ``p_i`` is the particle's best position so far and ``g`` the swarm's. The defaults are the
-paper's: ``w`` from 0.9 to 0.4, ``c1 = 0.8``, ``c2 = 0.5``.
+where ``p_i`` is the particle's best position so far and ``g`` the swarm's.
+
+Hyperparameters: ``PSOParams()`` (= :data:`DEFAULT_PARAMS`) is the general-purpose default,
+``w`` 0.9 -> 0.4, ``c1 = c2 = 1.49618``, ``v_max_frac = 0.2``: it had the best mean rank of 9
+PSO settings and libraries on 18 test problems (6 functions x dims 2, 10, 30, 10 seeds,
+``benchmarks/pso_functions.py``, ``docs/tuning.md``) and beat the paper's values on 12 of 18.
+:data:`PAPER_PARAMS` are the paper's (Sec. 4: ``c1 = 0.8``, ``c2 = 0.5``, same inertia
+schedule), used wherever the paper is reproduced; :data:`CONSTRICTION_PARAMS` are Clerc &
+Kennedy's (2002) ``w = 0.7298``, ``c1 = c2 = 1.49618`` (the best measured at 30 dimensions).
 
 The API follows optax / evosax: hyperparameters are data (:class:`PSOParams`), the optimiser
 state is a NamedTuple of arrays (:class:`PSOState`), and the algorithm is three pure functions::
@@ -69,6 +76,8 @@ __all__ = [
     "PSOHistory",
     "PSOResult",
     "DEFAULT_PARAMS",
+    "PAPER_PARAMS",
+    "CONSTRICTION_PARAMS",
     "init",
     "ask",
     "tell",
@@ -111,13 +120,26 @@ class PSOParams(NamedTuple):
 
     w_start: float | Array = 0.9
     w_end: float | Array = 0.4
-    c1: float | Array = 0.8
-    c2: float | Array = 0.5
+    c1: float | Array = 1.49618
+    c2: float | Array = 1.49618
     v_max_frac: float | Array = 0.2
 
 
-#: The paper's hyperparameters (an immutable NamedTuple, safe as a default argument).
+#: General-purpose defaults, ``PSOParams()``: inertia 0.9 -> 0.4, ``c1 = c2 = 1.49618``,
+#: clamp 0.2 (measured best on standard test functions, see the module docstring). An
+#: immutable NamedTuple, safe as a default argument.
 DEFAULT_PARAMS = PSOParams()
+
+#: The paper's hyperparameters (Pei & Cheng 2025, Sec. 4): inertia 0.9 -> 0.4, ``c1 = 0.8``,
+#: ``c2 = 0.5``; the velocity clamp 0.2 is ours (the paper gives none). Pass them to
+#: reproduce the paper (``jaxfinger.paper`` and ``jaxfinger tune --single-seed`` do).
+PAPER_PARAMS = PSOParams(w_start=0.9, w_end=0.4, c1=0.8, c2=0.5, v_max_frac=0.2)
+
+#: Clerc & Kennedy (2002) constriction: constant ``w = 0.7298``, ``c1 = c2 = 1.49618``, clamp
+#: 0.2 (the usual setting of other PSO libraries; best measured at 30 dimensions).
+CONSTRICTION_PARAMS = PSOParams(
+    w_start=0.7298, w_end=0.7298, c1=1.49618, c2=1.49618, v_max_frac=0.2
+)
 
 
 class PSOState(NamedTuple):
@@ -684,7 +706,8 @@ def minimize(
             the same shapes.
         n_particles: swarm size ``>= 1``.
         n_iterations: total iterations ``>= 1``; also the horizon of the inertia schedule.
-        params: hyperparameters (default :class:`PSOParams`, the paper's values).
+        params: hyperparameters (default :data:`DEFAULT_PARAMS`, the general-purpose values;
+            :data:`PAPER_PARAMS` for the paper's).
         scale: optional (dim,) bool; True searches that coordinate in log10 space.
         bounds: bound handling, one of :data:`BOUNDS_MODES` (default ``"reflect"``).
         ftol: stall stopping: stop when the global best improved by less than ``ftol``

@@ -13,6 +13,9 @@ Near a face `du/dy = u (1 - u)` vanishes, which freezes an optimum on a face; th
 each step back into the box (projected steps in log space: moves along a face). The gradient
 is autodiff, a Gaussian-smoothed estimate (`jf.optim.smoothing`), or chosen at the start
 (`gradient="auto"`); `improved` means a decrease above the noise floor (`noise_floor`).
+`optimizer="lbfgs"`: L-BFGS with optax's zoom line search (strong Wolfe) for smooth costs, its
+gradients in forward mode (`_forward_fn`); in the "box" parametrisation it line-searches along
+the projected path `clip(y + t d, 0, 1)`.
 
 Non-smooth costs. The control laws use gradient-safe powers (`jaxfinger._math`), so the
 gradients are finite; but a sign reaching term (NDO-NFTSM with `phi = 0`) makes the cost rough
@@ -63,6 +66,8 @@ from .space import (
 __all__ = [
     "DEFAULT_LEARNING_RATE",
     "DEFAULT_OPTIMIZER",
+    "LBFGS",
+    "OPTIMIZERS",
     "RefineHistory",
     "RefineResult",
     "Smoothing",
@@ -71,6 +76,7 @@ __all__ = [
     "from_unconstrained",
     "reparametrize",
     "refine",
+    "check_optimizer",
     "smoothing_value",
     "to_box",
     "to_unconstrained",
@@ -81,6 +87,19 @@ __all__ = [
 #: centre).
 DEFAULT_OPTIMIZER = optax.inject_hyperparams(optax.adam)(learning_rate=1e-2)
 DEFAULT_LEARNING_RATE = 1e-2
+
+#: L-BFGS (memory 10) with optax's zoom line search (strong Wolfe, at most 20 trial steps,
+#: first trial step 1): for smooth costs. Each refinement step is one L-BFGS update, its line
+#: search evaluating value and gradient (forward mode) at every trial point.
+LBFGS = optax.lbfgs(
+    memory_size=10,
+    linesearch=optax.scale_by_zoom_linesearch(
+        max_linesearch_steps=20, initial_guess_strategy="one"
+    ),
+)
+
+#: Optimizer names `refine(optimizer=...)` accepts besides an optax transformation.
+OPTIMIZERS = ("adam", "lbfgs")
 
 # Start points on (or within EDGE of) a box face are pulled inside: logit(0) is -inf.
 _EDGE = 1e-6
@@ -147,6 +166,7 @@ class RefineResult(NamedTuple):
     gradient_cosine: float = float("nan")  # cos(autodiff, smoothed) at the start ("auto" only)
     gradient_reason: str = ""  # why that gradient
     parametrization: str = "logit"  # "logit" (saturating) or "box" (projected steps)
+    optimizer: str = "adam"  # "adam", "lbfgs" or "custom" (an optax transformation passed in)
 
 
 # --- reparametrisation ---------------------------------------------------------------------------
@@ -284,6 +304,116 @@ def _step(
     return new_y, new_state, value, true_value, jnp.linalg.norm(grad), finite
 
 
+def _forward_fn(loss, smooth_value, base, data):
+    """`y -> loss(y, ...)` whose reverse-mode derivative is computed in forward mode.
+
+    optax's zoom line search differentiates its `value_fn` with `jax.value_and_grad`; this
+    `custom_vjp` makes that one forward pass over the few tuned coordinates
+    (`jf.value_and_grad(mode="auto")`) instead of a backward pass through the rollout.
+    """
+
+    def f(y):
+        return loss(y, smooth_value, base, data)
+
+    @jax.custom_vjp
+    def fn(y):
+        return f(y)
+
+    def fwd(y):
+        return value_and_grad(f)(y)
+
+    def bwd(grad, ct):
+        return (ct * grad,)
+
+    fn.defvjp(fwd, bwd)
+    return fn
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC)
+def _lbfgs_step(
+    y,
+    opt_state,
+    smooth_value,
+    base,
+    data,
+    key,
+    sigma_u,
+    *,
+    cost,
+    space,
+    optimizer,
+    smooth_gain,
+    param="logit",
+    gradient="autodiff",
+    n_pairs=smoothing_lib.DEFAULT_PAIRS,
+):
+    """One L-BFGS update with its line search; the signature of `_step` (`key`, `sigma_u`,
+    `gradient`, `n_pairs` unused: the line search needs the exact, autodiff gradient).
+
+    Box handling: "logit" is unconstrained, L-BFGS as is. "box": the loss reads the gains at
+    the projection `clip(y, 0, 1)` (`from_box`), so the line search runs along the projected
+    path `P(y + t d)` (its gradient is zero in a coordinate pushed beyond a face), and the
+    accepted point is projected; a projection that moved `y` voids the line search's stored
+    value, so the next step evaluates the cost at the projected point.
+    """
+    loss = functools.partial(_loss, cost=cost, space=space, smooth_gain=smooth_gain, param=param)
+    fn = _forward_fn(loss, smooth_value, base, data)
+    # The line search's last trial is the new iterate: its value and gradient are reused.
+    value, grad = optax.value_and_grad_from_state(fn)(y, state=opt_state)
+    if smooth_gain is None:
+        true_value = value
+    else:
+        true_value = _loss(y, smooth_value, base, data, cost, space, None, param)
+    finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad))
+    safe_grad = jnp.where(finite, grad, 0.0)
+    updates, new_state = optimizer.update(
+        safe_grad, opt_state, y, value=jnp.where(finite, value, 0.0), grad=safe_grad, value_fn=fn
+    )
+    moved = optax.apply_updates(y, updates)
+    stale = jnp.asarray(smooth_gain is not None)  # an annealed gain changes the cost each step
+    if param == "box":
+        projected = jnp.clip(moved, 0.0, 1.0)
+        stale = stale | jnp.any(projected != moved)
+        moved = projected
+    value_new = optax.tree.get(new_state, "value")
+    new_state = optax.tree.set(new_state, value=jnp.where(stale, jnp.inf, value_new))
+    finite = finite & jnp.all(jnp.isfinite(moved))
+    new_y = jnp.where(finite, moved, y)
+    new_state = jax.tree.map(lambda a, b: jnp.where(finite, a, b), new_state, opt_state)
+    return new_y, new_state, value, true_value, jnp.linalg.norm(grad), finite
+
+
+def check_optimizer(optimizer, learning_rate=None, gradient: str = "autodiff") -> str:
+    """Validate `refine`'s `optimizer`; its kind: "adam" (None or "adam"), "lbfgs", "custom".
+
+    Raises:
+      ValueError: an unknown name, a learning rate with a custom optax optimizer, or
+        `gradient="smoothed"` with L-BFGS.
+    """
+    if optimizer is None or (isinstance(optimizer, str) and optimizer == "adam"):
+        return "adam"
+    if isinstance(optimizer, str):
+        if optimizer == "lbfgs":
+            if gradient == "smoothed":
+                raise ValueError(
+                    "gradient='smoothed' does not work with optimizer='lbfgs' (its line search "
+                    "needs the exact gradient); use 'autodiff' or 'auto' (Adam where smoothed)"
+                )
+            return "lbfgs"
+        raise ValueError(
+            f"optimizer must be one of {list(OPTIMIZERS)} or an optax GradientTransformation, "
+            f"got {optimizer!r}"
+        )
+    if not (hasattr(optimizer, "init") and hasattr(optimizer, "update")):
+        raise ValueError(
+            f"optimizer must be one of {list(OPTIMIZERS)} or an optax GradientTransformation, "
+            f"got {type(optimizer).__name__}"
+        )
+    if learning_rate is not None:
+        raise ValueError("learning_rate sets the default optimizer's rate; not with optimizer")
+    return "custom"
+
+
 @functools.partial(jax.jit, static_argnames=("cost", "space", "smooth_gain", "param", "n_pairs"))
 def _probe(y, smooth_value, base, data, key, sigma_u, *, cost, space, smooth_gain, param, n_pairs):
     """Both gradient estimates at `y` (autodiff, smoothed) for `choose_gradient`."""
@@ -344,10 +474,15 @@ def refine(
         gains, and the true value of a smoothed gain, stay fixed.
       space: the search space (`jf.tuning.search_space`).
       data: extra arguments of `cost` (a tuple of pytrees).
-      optimizer: any optax `GradientTransformation` acting on the unconstrained `y`; default
-        `DEFAULT_OPTIMIZER`, Adam with its learning rate as data.
-      learning_rate: the default optimizer's learning rate (default 1e-2); not with
-        `optimizer`.
+      optimizer: "adam" (or None: `DEFAULT_OPTIMIZER`, Adam with its learning rate as data),
+        "lbfgs" (`LBFGS`: L-BFGS with a zoom line search, one update with its line search per
+        step, forward-mode gradients; for smooth costs; with `gradient="auto"` choosing the
+        smoothed gradient it falls back to Adam, reported in `optimizer`), or any optax
+        `GradientTransformation` acting on `y`. L-BFGS and the box: "logit" is unconstrained;
+        "box" line-searches along the projected path `clip(y + t d, 0, 1)` and projects the
+        accepted point (a projection voids the stored value: the next step re-evaluates).
+      learning_rate: Adam's learning rate (default 1e-2; with "lbfgs": its Adam fallback's);
+        not with a custom `optimizer`.
       n_steps: gradient steps (>= 1).
       smoothing: optional `Smoothing` schedule of one untuned gain (e.g. `phi`).
       progress: a progress line per step on stderr.
@@ -397,10 +532,9 @@ def refine(
         raise ValueError(
             f"data must be a tuple of cost's extra arguments, got {type(data).__name__}"
         )
-    if optimizer is not None and learning_rate is not None:
-        raise ValueError("learning_rate sets the default optimizer's rate; not with optimizer")
+    kind = check_optimizer(optimizer, learning_rate, gradient)
     learning_rate = DEFAULT_LEARNING_RATE if learning_rate is None else learning_rate
-    optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
+    optimizer = {"adam": DEFAULT_OPTIMIZER, "lbfgs": LBFGS}.get(kind, optimizer)
     if not (isinstance(learning_rate, int | float) and 0 < learning_rate < float("inf")):
         raise ValueError(f"learning_rate must be a finite number > 0, got {learning_rate!r}")
     if not (isinstance(n_steps, int | np.integer) and n_steps >= 1):
@@ -438,7 +572,7 @@ def refine(
                 f"smoothing gain {smooth_gain!r} is not a gain of {type(gains0).__name__} "
                 f"({list(gains0._fields)})"
             )
-        if smooth_gain in space.names:
+        if smooth_gain in space.gain_names:
             raise ValueError(f"smoothing gain {smooth_gain!r} is also tuned; pick an untuned gain")
         if smoothing.kind not in ("linear", "geometric"):
             raise ValueError(
@@ -470,19 +604,27 @@ def refine(
         "x0": x0.tolist(),
         "smoothing": None if smoothing is None else dict(smoothing._asdict()),
         "dtype": str(np.dtype(dtype)),
-        "learning_rate": learning_rate if optimizer is DEFAULT_OPTIMIZER else None,
+        "learning_rate": learning_rate if kind != "custom" else None,
         "validation": validation is not None,
         "parametrization": parametrization,
         "gradient": gradient,
         "smoothing_scale": float(smoothing_scale),
         "n_pairs": int(n_pairs),
     }
+    if kind == "lbfgs":
+        meta["optimizer"] = kind  # absent for Adam: checkpoints from before L-BFGS still resume
     if fingerprint is not None:
         meta["fingerprint"] = dict(fingerprint)
     # A checkpoint of another run fails before anything is compiled.
     saved_meta = None
     if resume and os.path.exists(checkpoint_path):
         saved_meta = driver.check_resume(checkpoint_path, meta, "refine")
+        if saved_meta.get("optimizer", "adam") != meta.get("optimizer", "adam"):
+            raise ValueError(
+                f"refine checkpoint {os.fspath(checkpoint_path)!r} does not match this run: "
+                f"optimizer: checkpoint {saved_meta.get('optimizer', 'adam')!r} vs now "
+                f"{meta.get('optimizer', 'adam')!r}; pass the same optimizer or remove the file"
+            )
     t0 = time.perf_counter()
     y0 = _to_y(space, jnp.asarray(x0, dtype), param)
     probe_static = dict(cost=cost, space=space, smooth_gain=smooth_gain, param=param)
@@ -500,6 +642,12 @@ def refine(
         choice = smoothing_lib.choose_gradient("auto", g_ad, g_s)
     else:
         choice = smoothing_lib.choose_gradient(gradient, np.nan, np.nan)
+    if kind == "lbfgs" and choice.gradient == "smoothed":
+        # The cost is rough here (autodiff disagrees with the smoothed gradient): a line search
+        # on it is pointless; Adam with the smoothed gradient instead, reported.
+        kind, optimizer = "adam", DEFAULT_OPTIMIZER
+        choice = choice._replace(reason=choice.reason + "; L-BFGS replaced by Adam (rough cost)")
+    step_fn = _lbfgs_step if kind == "lbfgs" else _step
     static = dict(
         cost=cost,
         space=space,
@@ -512,6 +660,8 @@ def refine(
     opt_state = optimizer.init(y0)
     if optimizer is DEFAULT_OPTIMIZER:
         opt_state.hyperparams["learning_rate"] = jnp.asarray(learning_rate, dtype)
+    # Strong (not weak) scalar types, as the update returns them: one compilation, not two.
+    opt_state = jax.tree.map(lambda a: jnp.asarray(a, dtype=jnp.asarray(a).dtype), opt_state)
     true_cost_x = functools.partial(_true_cost_x, cost=cost, space=space)
     if validation is not None and not isinstance(validation, tuple):
         raise ValueError(
@@ -524,7 +674,7 @@ def refine(
         else float(true_cost_x(jnp.asarray(x0, dtype), base, validation))
     )
     select_before = true_before if validation is None else val_before
-    _step.lower(y0, opt_state, schedule(0), base, data, zo_key, sigma_u, **static).compile()
+    step_fn.lower(y0, opt_state, schedule(0), base, data, zo_key, sigma_u, **static).compile()
     compile_time_s = time.perf_counter() - t0
 
     hist = np.full((5, n_steps), np.nan)
@@ -565,7 +715,7 @@ def refine(
     def step(k: int) -> bool:
         nonlocal y, opt_state, best_cost, best_y, best_step, message, done
         s_val = schedule(k)
-        new_y, new_state, value, true_value, gnorm, finite = _step(
+        new_y, new_state, value, true_value, gnorm, finite = step_fn(
             y, opt_state, s_val, base, data, jax.random.fold_in(zo_key, k), sigma_u, **static
         )
         value, true_value, gnorm = float(value), float(true_value), float(gnorm)
@@ -708,6 +858,7 @@ def refine(
         gradient_cosine=choice.cosine,
         gradient_reason=choice.reason,
         parametrization=param,
+        optimizer=kind,
     )
 
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 import functools
 import os
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import jax
@@ -59,6 +59,7 @@ from .robust import (
 from .space import (
     SearchSpace,
     as_float_gains,
+    check_joints,
     from_gains,
     on_faces,
     search_space,
@@ -70,6 +71,7 @@ __all__ = [
     "AGGREGATES",
     "DEFAULT_FINALISTS",
     "DEFAULT_HOLDOUT_SEEDS",
+    "DEFAULT_PSO_PARAMS",
     "DEFAULT_LEARNING_RATE",
     "DEFAULT_NOISE_SEEDS",
     "DEFAULT_VALIDATION_SEEDS",
@@ -102,6 +104,11 @@ __all__ = [
 DEFAULT_NOISE_SEEDS = 8
 #: Held-out noise seeds (never used in tuning) on which every result is reported.
 DEFAULT_HOLDOUT_SEEDS = 16
+#: PSO hyperparameters of `tune` (`params=None`): the paper's (`jf.pso.PAPER_PARAMS`), not the
+#: optimiser's general default. Measured (docs/tuning.md, "PSO as a general optimiser", 4
+#: controllers x 8 seeds, 20 x 30, one noise seed): no significant difference (16 wins each,
+#: Wilcoxon p = 0.7, medians within 1 %), so the paper's values stay.
+DEFAULT_PSO_PARAMS = pso.PAPER_PARAMS
 #: Validation seeds on which refinement accepts its steps (only when refining a noisy problem).
 DEFAULT_VALIDATION_SEEDS = 8
 #: PSO candidates re-evaluated alone in float64 to choose the result (0: trust PSO's own best).
@@ -173,8 +180,10 @@ class TuneResult(NamedTuple):
 
 def _optimizer_id(optimizer, dim: int) -> Any:
     """What identifies an optax optimizer: its functions' names and its initial state."""
-    if optimizer is None:
+    if optimizer is None or optimizer == "adam":
         return "default"
+    if isinstance(optimizer, str):
+        return optimizer  # "lbfgs" (refine.check_optimizer validates the name)
     state = optimizer.init(jnp.zeros((dim,)))
     names = [getattr(fn, "__qualname__", repr(fn)) for fn in (optimizer.init, optimizer.update)]
     return {"functions": names, "state": fingerprint_lib.digest(state)}
@@ -275,12 +284,14 @@ def tune(
     parametrization: str = "box",
     smoothing_scale: float | None = None,
     n_pairs: int | None = None,
+    per_joint: bool | int | None = None,
     **settings,
 ) -> TuneResult:
     """Tune a controller: PSO over the search space, then optional gradient refinement.
 
     PSO (`jf.pso.minimize`, paper Sec. 4: by default 20 particles, 30 iterations, inertia 0.9 ->
-    0.4, c1 = 0.8, c2 = 0.5, log10 search on log-flagged gains) minimises the problem's
+    0.4, c1 = 0.8, c2 = 0.5 (`DEFAULT_PSO_PARAMS`, the paper's; `jf.pso.DEFAULT_PARAMS` is the
+    optimiser's general default), log10 search on log-flagged gains) minimises the problem's
     aggregate cost; `refine_steps > 0` then runs `jf.refine.refine` from the PSO optimum, which
     never returns anything worse than its start.
 
@@ -289,14 +300,18 @@ def tune(
       controller: controller or registry name.
       scenario_or_batch: a `Scenario`, a list, or a `ScenarioBatch` (robust tuning).
       key: PRNG key of the PSO (the refinement is deterministic).
-      space: search space (default `search_space(controller)`).
+      space: search space (default `search_space(controller)`, or with `per_joint`).
+      per_joint: True tunes every default gain per joint on the plant's joints (coordinates
+        `k1[0] .. k1[n-1]`, `gains.k1` of shape (n,)); an int or `{gain: n}`: see
+        `search_space`; None/False: scalar gains. Exclusive with `space`.
       config: a `SimConfig`, or its fields as keywords (`t_final=2.0`, ...).
       objective: a `jf.Objective` or a kind name; `aggregate`, `alpha`, `base_gains`: see
         `make_objective`.
       n_particles, n_iterations, params, bounds: the PSO budget and settings.
       refine_steps: gradient steps after PSO (0: none); `learning_rate` (default
-        `DEFAULT_LEARNING_RATE` = 5e-2 for the default optimizer), `optimizer`, `smoothing`:
-        see `jf.refine.refine`.
+        `DEFAULT_LEARNING_RATE` = 5e-2 for the default optimizer), `optimizer` ("adam", the
+        default; "lbfgs": L-BFGS with a line search, for smooth costs; or an optax
+        transformation), `smoothing`: see `jf.refine.refine`.
       progress: per-iteration progress lines on stderr.
       checkpoint_dir: directory for `pso.npz` and `refine.npz` checkpoints (written every
         `checkpoint_every` iterations/steps, at the end of each stage, and on Ctrl-C).
@@ -344,7 +359,14 @@ def tune(
 
     plant = plants_lib.get(plant) if isinstance(plant, str) else plant
     controller = controllers_lib.get(controller) if isinstance(controller, str) else controller
+    n_plant_joints = plants_lib.n_joints(plant)
+    if per_joint is not None and per_joint is not False:
+        if space is not None:
+            raise ValueError("pass either space or per_joint (a per-joint default space), not both")
+        n = n_plant_joints if per_joint is True else per_joint
+        space = search_space(controller, per_joint=n)
     space = search_space(controller) if space is None else space
+    check_joints(space, n_plant_joints)
     controller.validate(
         controller.default_gains if base_gains is None else base_gains,
         n_joints=plants_lib.n_joints(plant),
@@ -371,8 +393,9 @@ def tune(
         )
     from ..sim.scenarios import Scenario
 
-    if learning_rate is None and optimizer is None:
-        learning_rate = DEFAULT_LEARNING_RATE
+    refine_lib.check_optimizer(optimizer, learning_rate, gradient)  # fails before the PSO
+    if learning_rate is None and (optimizer is None or isinstance(optimizer, str)):
+        learning_rate = DEFAULT_LEARNING_RATE  # Adam's rate (L-BFGS: its fallback's)
     if isinstance(scenario_or_batch, Scenario) and noise_seeds is None:
         noise_seeds = DEFAULT_NOISE_SEEDS
     train_batch = holdout_lib.training_batch(plant, scenario_or_batch, noise_seeds)
@@ -424,7 +447,7 @@ def tune(
     pso_settings = {
         "n_particles": n_particles,
         "n_iterations": n_iterations,
-        "params": {k: float(v) for k, v in (params or pso.PSOParams())._asdict().items()},
+        "params": {k: float(v) for k, v in (params or DEFAULT_PSO_PARAMS)._asdict().items()},
         "bounds": bounds,
         "key": _key_list(key),
         "x0": None if x_start is None else x_start.tolist(),
@@ -453,7 +476,7 @@ def tune(
         data=(data,),
         n_particles=n_particles,
         n_iterations=n_iterations,
-        params=params,
+        params=DEFAULT_PSO_PARAMS if params is None else params,
         scale=np.asarray(space.log, dtype=bool),
         bounds=bounds,
         progress=progress,
@@ -573,7 +596,7 @@ def tune(
         "space": space.as_dict(),
         "n_particles": n_particles,
         "n_iterations": n_iterations,
-        "pso_params": {k: float(v) for k, v in (params or pso.PSOParams())._asdict().items()},
+        "pso_params": {k: float(v) for k, v in (params or DEFAULT_PSO_PARAMS)._asdict().items()},
         "bounds": bounds,
         "key": _key_list(key),
         "refine_steps": refine_steps,
@@ -591,6 +614,9 @@ def tune(
         "gradient": gradient if refine_res is None else refine_res.gradient,
         "gradient_requested": gradient,
         "parametrization": parametrization,
+        "optimizer": refine_res.optimizer
+        if refine_res is not None
+        else (optimizer if isinstance(optimizer, str) else "custom" if optimizer else "adam"),
         "seed_streams": "training/validation/holdout keys: jf.optim.holdout (disjoint, checked)",
     }
     return TuneResult(
@@ -668,27 +694,63 @@ def _paired_floor(judge: Problem, gains_before, gains_after, z: float = holdout_
 
 
 def tune_all(
-    plant: Plant,
+    plant: Plant | str,
     controller_names: Sequence[str],
     scenario_or_batch,
     *,
     key,
+    spaces: Mapping[str, SearchSpace] | None = None,
+    checkpoint_dir: str | os.PathLike | None = None,
     **kwargs,
 ) -> dict[str, TuneResult]:
-    """Tune several controllers fairly: same plant, batch (seeds), budget and PSO key.
+    """Tune several controllers with equal effort: same plant, batch, budget and PSO key.
+
+    Every controller gets the same `tune` call but for its search space: the same training
+    batch (common random numbers: the same noise keys), the same held-out and validation
+    streams, the same swarm size, iterations, PSO hyperparameters, finalists, refinement steps
+    and the same PSO key, so the number of rollouts per controller is the same (`tune` has no
+    early stopping). `jaxfinger.paper.equal_effort` builds the "tuned with equal effort" table
+    of `jaxfinger reproduce` on it.
 
     Args:
-      plant: nominal plant.
-      controller_names: registry names (e.g. `jf.controllers.PAPER_CONTROLLERS`).
-      scenario_or_batch: shared by all.
+      plant: nominal plant or preset name.
+      controller_names: distinct registry names (e.g. `jf.controllers.PAPER_CONTROLLERS`).
+      scenario_or_batch: shared by all (a single noisy `Scenario`: `tune`'s robust default
+        expands it to `noise_seeds` training seeds).
       key: the same PSO key for every controller.
-      **kwargs: passed to `tune` (budget, objective, ...); `space` is per-controller default.
+      spaces: `{name: SearchSpace}` to pin a controller's box (default: its declared space).
+      checkpoint_dir: checkpoints of controller `name` go to `checkpoint_dir/name`.
+      **kwargs: passed to every `tune` call (budget, objective, seeds, ...).
 
     Returns:
-      `{name: TuneResult}`.
+      `{name: TuneResult}` in the order of `controller_names`.
     """
-    if "space" in kwargs:
-        raise ValueError("tune_all uses each controller's default search space; drop `space`")
+    for bad in ("space", "base_gains"):
+        if bad in kwargs:
+            raise ValueError(
+                f"tune_all: `{bad}` is per controller; pass spaces={{name: space}} or tune each "
+                "controller with `tune`"
+            )
+    names = [controller_names] if isinstance(controller_names, str) else list(controller_names)
+    if not names or len(set(names)) != len(names):
+        raise ValueError(
+            f"controller_names must be distinct registry names (at least one), got {names!r}"
+        )
+    spaces = {} if spaces is None else dict(spaces)
+    unknown = sorted(set(spaces) - set(names))
+    if unknown:
+        raise ValueError(f"spaces names controllers that are not tuned: {unknown}")
+    for name in names:
+        controllers_lib.get(name)  # an unknown name fails before any controller is tuned
     return {
-        name: tune(plant, name, scenario_or_batch, key=key, **kwargs) for name in controller_names
+        name: tune(
+            plant,
+            name,
+            scenario_or_batch,
+            key=key,
+            space=spaces.get(name),
+            checkpoint_dir=None if checkpoint_dir is None else os.path.join(checkpoint_dir, name),
+            **kwargs,
+        )
+        for name in names
     }

@@ -20,8 +20,9 @@ from .. import controllers as controllers_lib
 from ..dynamics import plants as plants_lib
 from ..dynamics.plants import Plant
 from ..io import provenance
+from ..optim.pso import PAPER_PARAMS
 from ..optim.space import as_float_gains, to_gains
-from ..optim.tuning import tune
+from ..optim.tuning import search_space, tune
 from ..sim import rollout, scenarios
 from .specs import PAPER_OPTIMUM, Settings
 
@@ -87,6 +88,12 @@ def pso_experiment(
         key=jax.random.PRNGKey(seed),
         n_particles=cfg.n_particles,
         n_iterations=cfg.n_iterations,
+        params=PAPER_PARAMS,  # the paper's c1, c2, inertia (not the general-purpose default)
+        # The box the reproduction was made in (not the controller's default, widened in
+        # issue 14): beta [1e-3, 1], k1 [1, 100], K [5, 500], log10.
+        space=search_space(
+            ctrl, bounds={"beta": (1e-3, 1.0), "k1": (1.0, 100.0), "K": (5.0, 500.0)}
+        ),
         refine_steps=steps,
         smoothing=smoothing,
         t_final=cfg.t_final,

@@ -1,7 +1,8 @@
 """The `reproduce` runner: every experiment, then figures, tables, claims and provenance.
 
 `reproduce` plans and simulates the experiments of `specs` (`run`), analyses them (`analysis`),
-runs the PSO experiment and its tuned rows (`pso`, `tuned`), draws the figures
+runs the PSO experiment and its tuned rows (`pso`, `tuned`) and our equal-effort comparison of
+the four controllers (`equal_effort`), draws the figures
 (`jaxfinger.plotting`) and writes `tables.md`, one CSV per table, `claims.md` and
 `provenance.json`, each file atomically.
 """
@@ -17,12 +18,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..controllers.base import gains_to_dict
-from ..dynamics import plants
+from ..dynamics import models, plants
 from ..dynamics.plants import Plant
 from ..io import files, provenance
 from ..sim import rollout
 from .analysis import Results, analyse, smoothed_disturbance
 from .claims import Claim, claims, claims_markdown
+from .equal_effort import EqualEffort, run_equal_effort
+from .equal_effort import markdown as equal_effort_markdown
 from .formatting import table_csv
 from .pso import run_pso
 from .rules import claim_rules
@@ -53,6 +56,7 @@ from .specs import (
     step_value_for,
 )
 from .tables import pso_table, tables_markdown
+from .tendon_behaviour import tendon_claims_note, tendon_markdown, tendon_table
 from .tuned import add_tuned_rows, tuned_status
 
 # The figures every reproduction draws (Figs. 5-6 only when the PSO experiment ran).
@@ -75,6 +79,7 @@ class Reproduction(NamedTuple):
     claims: list[Claim]
     files: list[str]
     provenance: dict[str, Any]
+    equal_effort: EqualEffort | None = None  # ours: the controllers tuned with equal effort
 
 
 def _controller_record(spec: ControllerSpec) -> dict[str, Any]:
@@ -106,6 +111,7 @@ def reproduce(
     command: list[str] | None = None,
     pso: bool | None = None,
     written: list[str] | None = None,
+    equal_effort: bool | None = None,
 ) -> Reproduction:
     """Run every experiment and write figures, tables (md + csv), claims and provenance.
 
@@ -119,6 +125,9 @@ def reproduce(
         runs (PSO takes longer than the whole quick reproduction).
       written: optional list that receives the path of every file as soon as it is written
         (so a caller can list the files of an interrupted run in its manifest).
+      equal_effort: tune the four controllers with equal effort and compare them on held-out
+        seeds (`equal_effort.run_equal_effort`, ours, not the paper's; `table_equal_effort.csv`
+        and a `tables.md` section); default: yes except for quick runs.
 
     Returns:
       A `Reproduction` with the results, the claims, the written paths and the provenance.
@@ -225,6 +234,24 @@ def reproduce(
         ),
     )
 
+    if models.is_tendon(plant):  # ours: what the tendons and stops did in the Fig. 7 runs
+        tendon_runs = {
+            **fig7,
+            "NDO-NFTSM, -5 N m step": trajectories[Run(NFTSM, STEP_UNSCALED, 1.0, first)],
+        }
+        figure(
+            "fig_tendons.png",
+            lambda: plotting.tension_figure(
+                tendon_runs,
+                f_min=float(np.min(np.asarray(plant.f_min))),
+                f_max=float(np.max(np.asarray(plant.f_max))),
+                q_min=float(np.asarray(plant.q_min)[0]),
+                q_max=float(np.asarray(plant.q_max)[0]),
+                colors={**colors, "NDO-NFTSM, -5 N m step": colors[NFTSM.label]},
+                title=f"Ours: tendons of {s.plant}{joint_note}, Fig. 7 runs and a -5 N m step",
+            ),
+        )
+
     t0 = time.perf_counter()
     pso_on = (not s.quick) if pso is None else bool(pso)
     pso, pso_status = run_pso(plant, s, pso_on)
@@ -256,13 +283,27 @@ def reproduce(
     wall.update(tuned_wall)
     wall["pso-tuned rows"] = time.perf_counter() - t0
     log(f"pso-tuned rows: {tuned_status(res)}")
+    t0 = time.perf_counter()
+    ee_on = (not s.quick) if equal_effort is None else bool(equal_effort)
+    ee, ee_status = run_equal_effort(plant, s, ee_on, log=log)
+    if ee is not None:
+        wall.update({f"equal effort: {k}": v for k, v in ee.wall.items()})
+    wall["equal effort"] = time.perf_counter() - t0
+    log(f"equal effort: {ee_status}")
 
     t0 = time.perf_counter()
     cl = claims(res, pso, pso_status)
-    for tb in [*res.tables.values(), *([pso_table(pso)] if pso is not None else [])]:
+    tendon_tb = tendon_table(trajectories)  # None unless the plant is a tendon-level finger
+    extra = [*([pso_table(pso)] if pso is not None else []), *([ee.table] if ee else [])]
+    extra += [tendon_tb] if tendon_tb is not None else []
+    for tb in [*res.tables.values(), *extra]:
         write_text(f"{tb.name}.csv", table_csv(tb))
-    write_text("tables.md", tables_markdown(res, pso_status, pso))
-    write_text("claims.md", claims_markdown(cl, res, pso_status))
+    write_text(
+        "tables.md",
+        tables_markdown(res, pso_status, pso, equal_effort_markdown(ee, ee_status))
+        + tendon_markdown(tendon_tb),
+    )
+    write_text("claims.md", claims_markdown(cl, res, pso_status) + tendon_claims_note(tendon_tb))
     wall["tables and claims"] = time.perf_counter() - t0
     log(f"tables and claims: {wall['tables and claims']:.1f} s")
     wall["total"] = time.perf_counter() - t_start
@@ -284,6 +325,7 @@ def reproduce(
             ],
             "experiments": {e.name: e for e in EXPERIMENTS},
             "claim_rules": claim_rules(),
+            "equal_effort": {"status": ee_status, **(ee.provenance if ee else {})},
             "pso": {
                 "status": pso_status,
                 "provenance": None if pso is None else pso.provenance,
@@ -305,4 +347,4 @@ def reproduce(
     provenance.atomic_write_json(path, record)
     written.append(path)
     log(f"done in {wall['total']:.1f} s -> {out_dir}")
-    return Reproduction(res, cl, written, record)
+    return Reproduction(res, cl, written, record, ee)

@@ -42,9 +42,9 @@ def plan(exps: Sequence[Experiment], seeds: Sequence[int]) -> dict[ControllerSpe
 
 
 def unbatch(batch: Trajectory) -> list[Trajectory]:
-    """Split a batched `Trajectory` into NumPy trajectories, one per batch element."""
+    """Split a batched `Trajectory` (or `TendonTrajectory`) into NumPy ones, one per element."""
     arrays = [np.asarray(x) for x in batch]
-    return [Trajectory(*[a[i] for a in arrays]) for i in range(arrays[0].shape[0])]
+    return [type(batch)(*[a[i] for a in arrays]) for i in range(arrays[0].shape[0])]
 
 
 def execute(

@@ -41,8 +41,14 @@ def pso_table(pso: PSOOutcome) -> Table:
     )
 
 
-def tables_markdown(res: Results, pso_status: str, pso: PSOOutcome | None = None) -> str:
-    """`tables.md`: every table with its notes, the PSO-tuned rows and the PSO summary if run."""
+def tables_markdown(
+    res: Results, pso_status: str, pso: PSOOutcome | None = None, equal_effort: str = ""
+) -> str:
+    """`tables.md`: every table with its notes, the PSO-tuned rows and the PSO summary if run.
+
+    `equal_effort`: the Markdown section of `equal_effort.markdown` (ours), placed right after
+    Table 3.
+    """
     s = res.settings
     t = res.tables
     lines = [
@@ -123,6 +129,8 @@ def tables_markdown(res: Results, pso_status: str, pso: PSOOutcome | None = None
         )
         if key == VARIANTS.name:
             lines += ["", variants_verdict(res)]
+        if key == TABLE3.name and equal_effort:
+            lines += ["", equal_effort.rstrip("\n")]
     for key in ("table_transient", "table_disturbances"):
         tb = t[key]
         lines += ["", f"## {tb.title}", "", tb.notes, ""]

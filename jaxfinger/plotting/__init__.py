@@ -5,6 +5,7 @@ Importing this package imports matplotlib; the rest of jaxfinger never does.
 
 from .maps import plot_sweep, plot_tornado, sweep_figure, tornado_figure
 from .style import CONTROLLER_COLORS, DPI, controller_color, save_figure
+from .tendons import tension_figure
 from .trajectories import disturbance_figure, torque_figure, tracking_figure, trajectory_figure
 from .tuning import (
     fitness_figure,
@@ -30,6 +31,7 @@ __all__ = [
     "refinement_figure",
     "save_figure",
     "sweep_figure",
+    "tension_figure",
     "torque_figure",
     "tornado_figure",
     "tracking_figure",

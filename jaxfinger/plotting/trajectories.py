@@ -35,6 +35,11 @@ def _joint_suffix(traj: Trajectory, joint: int) -> str:
     return "" if np.shape(traj.q)[-1] == 1 else f"_{joint + 1}"
 
 
+def _reference_symbol(sub: str) -> str:
+    """`$q_r$`, or `$q_{r,1}$` for joint 1 of several (`q_r_1` is a double subscript)."""
+    return f"$q_{{r{sub.replace('_', ',')}}}$"
+
+
 @styled
 def tracking_figure(
     trajectories: Mapping[str, Trajectory],
@@ -61,7 +66,12 @@ def tracking_figure(
     sub = _joint_suffix(first, joint)
     fig = new_figure(8.0, 5.6)
     ax, ax_e = fig.subplots(2, 1, sharex=True, height_ratios=(2.0, 1.2))
-    ax.plot(first.t, first.q_ref[:, joint], label=f"reference $q_r{sub}$", **REFERENCE_STYLE)
+    ax.plot(
+        first.t,
+        first.q_ref[:, joint],
+        label=f"reference {_reference_symbol(sub)}",
+        **REFERENCE_STYLE,
+    )
     for lab in labels:
         tr = trajectories[lab]
         ax.plot(tr.t, tr.q[:, joint], color=col[lab], linewidth=1.1, label=lab)
@@ -122,7 +132,9 @@ def disturbance_figure(
     sub = _joint_suffix(traj, joint)
     fig = new_figure(8.0, 6.6)
     ax_q, ax_e, ax_d = fig.subplots(3, 1, sharex=True, height_ratios=(1.3, 1.0, 1.5))
-    ax_q.plot(traj.t, traj.q_ref[:, joint], label=f"reference $q_r{sub}$", **REFERENCE_STYLE)
+    ax_q.plot(
+        traj.t, traj.q_ref[:, joint], label=f"reference {_reference_symbol(sub)}", **REFERENCE_STYLE
+    )
     ax_q.plot(traj.t, traj.q[:, joint], color=color, linewidth=1.1, label=label)
     ax_q.set_ylabel(f"$q{sub}$ (rad)")
     ax_q.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.9)

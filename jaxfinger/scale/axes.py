@@ -28,6 +28,7 @@ import numpy as np
 
 from ..dynamics import integrators
 from ..dynamics.plants import Plant
+from ..dynamics.tendons import TendonPlant
 from ..sim.config import MODELS
 from ..sim.scenarios import Disturbance, Reference, Scenario
 
@@ -99,8 +100,9 @@ def _canonical_name(name: str) -> str:
             f"axis {name!r}: a name is group.field with group plant, scenario, gains or config"
         )
     if group == "plant":
-        if field not in Plant._fields:
-            raise ValueError(f"axis {name!r}: unknown plant field; valid: {list(Plant._fields)}")
+        valid = {*Plant._fields, *TendonPlant._fields} - {"link", "contact"}
+        if field not in valid:
+            raise ValueError(f"axis {name!r}: unknown plant field; valid: {sorted(valid)}")
         return name
     if group == "scenario":
         if field in _SCENARIO_TOP:

@@ -39,8 +39,8 @@ import numpy as np
 
 from .. import controllers as controllers_mod
 from ..controllers.base import Controller, gains_to_dict
+from ..dynamics import models, stability, tendons
 from ..dynamics import plants as plants_mod
-from ..dynamics import stability
 from ..dynamics.plants import Plant
 from ..io import files, progress, provenance
 from ..sim import scenarios as scenarios_mod
@@ -122,7 +122,8 @@ def _check_axes(axes, ctrls, plant, scenario, config) -> None:
                             )
             elif axis.group == "plant":
                 for v in axis.values:
-                    plants_mod.check(_concrete(plant, {axis.field: np.asarray([v])}, 0))
+                    path = models.field_path(plant, axis.field)
+                    models.check(_concrete(plant, {path: np.asarray([v])}, 0))
             elif axis.group == "scenario":
                 for v in axis.values:
                     scen = _concrete(scenario, {axis.field: np.asarray([v])}, 0)
@@ -197,7 +198,9 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
     unstable point) and the stable substep count of each unstable point (0 elsewhere).
     """
     static = [a for a in axes if a.static]
-    plant_axes = {a.field: pts[a.name] for a in axes if a.group == "plant"}
+    plant_axes = {
+        models.field_path(plant, a.field): pts[a.name] for a in axes if a.group == "plant"
+    }
     scale = pts.get("scenario.inertia_scale")
     scale = np.full(n_points, float(np.asarray(scenario.inertia_scale))) if scale is None else scale
     static_keys = list(zip(*(pts[a.name] for a in static), strict=True)) if static else None
@@ -210,15 +213,18 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
     resolved_of: dict = {}  # key -> (asked config, resolved config | None, stable substeps)
     for key, row in first.items():
         cfg = config.replace(**{a.field: pts[a.name][row] for a in static}) if static else config
-        true_plant = plants_mod.scale_inertia(_concrete(plant, plant_axes, row), scale[row])
+        true_plant = models.scale_inertia(_concrete(plant, plant_axes, row), scale[row])
         try:
             resolved_of[key] = (cfg, cfg.resolve(true_plant), 0)
         except ValueError:
-            auto_rigid = cfg.model == "auto" and plants_mod.is_rigid(true_plant)
-            rigid = cfg.model == "rigid" or auto_rigid
-            n = stability.minimum_stable_substeps(
-                true_plant, cfg.dt, cfg.integrator, rigid, cfg.substeps or 1
-            )
+            if models.is_tendon(true_plant):  # a stable count (not searched down to the least)
+                n = tendons.recommended_substeps(true_plant, cfg.dt, cfg.integrator)
+            else:
+                auto_rigid = cfg.model == "auto" and plants_mod.is_rigid(true_plant)
+                rigid = cfg.model == "rigid" or auto_rigid
+                n = stability.minimum_stable_substeps(
+                    true_plant, cfg.dt, cfg.integrator, rigid, cfg.substeps or 1
+                )
             resolved_of[key] = (cfg, None, n)
     # Automatic substeps: one count per static group, the largest its true plants need.
     group_substeps: dict = {}
@@ -382,13 +388,13 @@ def sweep(
         raise ValueError(f"window starts at {window[0]} s, after the {config.t_final:g} s horizon")
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
-    plants_mod.check(plant)
+    models.check(plant)
     base_gains = _base_gains(gains, ctrls)
     _check_axes(axes, ctrls, plant, scenario, config)
     pts = points(axes, sample, n, seed)
     n_points = len(next(iter(pts.values()))) if pts else 1
     dtype = np.dtype(jax.numpy.result_type(plant.jbar))
-    n_joints = plants_mod.n_joints(plant)
+    n_joints = models.n_joints(plant)
 
     programs, row_program, row_substeps, stable = _static_groups(
         pts, axes, plant, scenario, config, n_points
@@ -425,7 +431,11 @@ def sweep(
     diverged = np.zeros(n_rows, bool)
     t_div = np.full(n_rows, np.nan)
     bar = progress.Progress(len(plan), desc="sweep") if show_progress else None
-    data_axes = {g: {a.field: pts[a.name] for a in axes if a.group == g} for g in ("plant",)}
+    data_axes = {
+        "plant": {
+            models.field_path(plant, a.field): pts[a.name] for a in axes if a.group == "plant"
+        }
+    }
     scen_axes = {a.field: pts[a.name] for a in axes if a.group == "scenario"}
     gain_axes = {a.field: pts[a.name] for a in axes if a.group == "gains"}
 

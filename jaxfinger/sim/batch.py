@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..dynamics import models
 from ..dynamics.plants import Plant
 from .scenarios import Scenario
 
@@ -60,7 +61,7 @@ def stack_batch(plants: Plant | Sequence[Plant], scenario_list: Sequence[Scenari
     scenario_list = list(scenario_list)
     if not scenario_list:
         raise ValueError("a scenario batch needs at least one scenario")
-    if isinstance(plants, Plant):
+    if models.is_plant(plants):  # one plant shared (a NamedTuple, not a list of plants)
         plants = [plants] * len(scenario_list)
     plants = list(plants)
     if len(plants) != len(scenario_list):

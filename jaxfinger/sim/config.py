@@ -17,8 +17,9 @@ import math
 import jax
 import numpy as np
 
-from ..dynamics import integrators, plants, stability
+from ..dynamics import integrators, plants, stability, tendons
 from ..dynamics.plants import Plant
+from ..dynamics.tendons import TendonPlant
 
 __all__ = ["MODELS", "SimConfig", "is_concrete"]
 
@@ -107,7 +108,8 @@ class SimConfig:
         Args:
           *plant_list: one or more concrete plants (e.g. the nominal plant and every true plant
             of a batch); the joint model comes from the first, the substep count is the largest
-            recommended over all (or the given one, checked on each).
+            recommended over all (or the given one, checked on each). Tendon plants
+            (`jf.tendons.*`) resolve with `tendons.resolve_config` (`model="flexible"`).
 
         Returns:
           A resolved `SimConfig`.
@@ -118,11 +120,13 @@ class SimConfig:
         """
         if not plant_list:
             raise ValueError("resolve needs at least one plant")
+        if all(isinstance(p, TendonPlant) for p in plant_list):
+            return tendons.resolve_config(self, *plant_list)
         if any(not isinstance(p, Plant) for p in plant_list):
             raise ValueError(
-                "resolve takes joint-space plants (jf.plants.*); a tendon plant resolves with "
-                "jf.tendons.resolve_config(config, plant), and make_cost, tune and sweep do not "
-                "take one yet"
+                "resolve takes plants of one model: all flexible-joint (jf.plants.*) or all "
+                "tendon-space (jf.tendons.*), got "
+                f"{sorted({type(p).__name__ for p in plant_list})}"
             )
         first = plant_list[0]
         concrete = is_concrete(first)

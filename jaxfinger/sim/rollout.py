@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from ..controllers.base import Controller
-from ..dynamics import plants, tendons
+from ..dynamics import models, tendons
 from ..dynamics.plants import Plant
 from . import scenarios
 from .batch import stack
@@ -117,7 +117,7 @@ def simulate(
         )
     gains = controller.default_gains if gains is None else gains
     scenario = scenarios.nominal() if scenario is None else scenario
-    controller.validate(gains, n_joints=plants.n_joints(plant))
+    controller.validate(gains, n_joints=models.n_joints(plant))
     cfg = config_of(config, settings).resolve(plant)
     if is_concrete(scenario):
         scenarios.check(scenario, cfg.dt)
@@ -155,14 +155,10 @@ def simulate_batch(
     Returns:
       A `Trajectory` whose arrays have a leading batch axis `(B, ...)`.
     """
-    if isinstance(plant, tendons.TendonPlant):
-        raise ValueError(
-            "simulate_batch does not take a tendon plant yet; vmap jf.tendon_rollout.run instead"
-        )
-    controller.validate(gains, n_joints=plants.n_joints(plant))
+    controller.validate(gains, n_joints=models.n_joints(plant))
     if not config.resolved:
         config = config.resolve(
-            plant, *(plants.scale_inertia(plant, s.inertia_scale) for s in scenario_list)
+            plant, *(models.scale_inertia(plant, s.inertia_scale) for s in scenario_list)
         )
     for scen in scenario_list:
         scenarios.check(scen, config.dt)
@@ -180,5 +176,5 @@ def simulation_config(
     inertia_scales: Sequence[float] = (1.0,),
 ) -> SimConfig:
     """A `SimConfig` resolved for `plant` at every inertia scale (substeps stable for all)."""
-    true_plants = [plants.scale_inertia(plant, f) for f in inertia_scales]
+    true_plants = [models.scale_inertia(plant, f) for f in inertia_scales]
     return SimConfig(t_final=t_final, dt=dt, integrator=integrator).resolve(plant, *true_plants)

@@ -18,12 +18,25 @@ import jax.numpy as jnp
 
 from ..controllers.base import Controller, Nominal, Observation
 from ..dynamics import integrators, plants
-from ..dynamics.plants import Plant, PlantState
+from ..dynamics.plants import PlantState
+from ..dynamics.tendons import TendonPlant
 from . import scenarios
 from .config import SimConfig
 from .scenarios import Scenario
 
-__all__ = ["Carry", "StepRecord", "as_dtype", "cast_inputs", "closed_loop"]
+__all__ = [
+    "Carry",
+    "LoopSetup",
+    "StepRecord",
+    "all_finite",
+    "as_dtype",
+    "cast_inputs",
+    "chunked_scan",
+    "closed_loop",
+    "freeze",
+    "initial_observation",
+    "loop_setup",
+]
 
 Q_LIMIT = 100.0  # rad: a finger past this has left any physical regime
 QD_LIMIT = 1e4  # rad/s
@@ -55,8 +68,66 @@ def _broadcast(x, n, dtype):
     return jnp.broadcast_to(jnp.asarray(x, dtype), (n,))
 
 
-def closed_loop(plant: Plant, controller: Controller, gains, scen: Scenario, cfg: SimConfig):
-    """The initial carry, the scan body `body(carry, k) -> (carry, StepRecord)` and the dtype.
+class LoopSetup(NamedTuple):
+    """What the closed loops of both plant models share, built once per rollout."""
+
+    nominal: Nominal  # the controllers' model: jbar (n,), torque limit (n,), dt
+    ref: object  # reference pytree, leaves (n,)
+    dist: object  # disturbance pytree, leaves (n,)
+    noise: jax.Array  # held noise samples (`scenarios.noise_samples`)
+    h: float  # s, substep dt / substeps
+    step_fn: object  # the integrator's step (`integrators.get`)
+    q0: jax.Array  # (n,) rad, initial link angle q_r(0) - e0
+    qd0: jax.Array  # (n,) rad/s
+    ref0: tuple  # (q_r, q_r', q_r'') at t = 0
+
+
+def loop_setup(plant, n: int, dtype, scen: Scenario, cfg: SimConfig) -> LoopSetup:
+    """The nominal model, signals, noise and initial link state of a rollout of `plant`.
+
+    `plant` is either model: its `jbar` and `torque_limit` are the controllers' nominal model.
+    `scen` must already be cast (`cast_inputs`).
+    """
+    nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, dtype))
+    ref = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.reference)
+    dist = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.disturbance)
+    key = jax.random.PRNGKey(0) if scen.key is None else scen.key
+    noise = scenarios.noise_samples(dist, key, cfg.n_steps, n, dtype)
+    ref0 = scenarios.reference_at(ref, jnp.zeros((), dtype))
+    q0 = ref0[0] - _broadcast(scen.initial_error, n, dtype)
+    qd0 = ref0[1] - _broadcast(scen.initial_velocity_error, n, dtype)
+    h = cfg.dt / cfg.substeps
+    return LoopSetup(nominal, ref, dist, noise, h, integrators.get(cfg.integrator), q0, qd0, ref0)
+
+
+def initial_observation(setup: LoopSetup, q, qd) -> Observation:
+    """The controller's observation at `t = 0` of the initial state `(q, q')`."""
+    return Observation(jnp.zeros((), q.dtype), q, qd, *setup.ref0)
+
+
+def freeze(diverged, t_diverged, bad, t_next, new, old):
+    """Divergence bookkeeping of one control step: `(diverged, t_diverged, kept)`.
+
+    Once `bad` (a blown-up new state) has happened, `kept` is `old` forever (the last finite
+    state) and `t_diverged` records `t_next`, the end of the step that failed. `new`, `old`:
+    matching pytrees (plant and controller state).
+    """
+    now = diverged | bad
+    t_div = jnp.where(bad & ~diverged, t_next, t_diverged)
+    kept = jax.tree_util.tree_map(lambda a, b: jnp.where(now, b, a), new, old)
+    return now, t_div, kept
+
+
+def all_finite(tree) -> jax.Array:
+    """() bool: every entry of every leaf is finite."""
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
+
+
+def closed_loop(plant, controller: Controller, gains, scen: Scenario, cfg: SimConfig):
+    """The initial carry, the scan body `body(carry, k) -> (carry, record)` and the dtype.
+
+    Either plant model: a tendon plant gets `jaxfinger.sim.tendon_rollout.closed_loop`, whose
+    record extends `StepRecord` (same first fields, so costs accumulate the same way).
 
     Args:
       plant: the true plant (its `jbar` and torque limit are also the controller's nominal
@@ -66,25 +137,20 @@ def closed_loop(plant: Plant, controller: Controller, gains, scen: Scenario, cfg
       scen: the scenario (traced).
       cfg: a resolved `SimConfig` (static).
     """
+    if isinstance(plant, TendonPlant):
+        from . import tendon_rollout
+
+        return tendon_rollout.closed_loop(plant, controller, gains, scen, cfg)
     n = plants.n_joints(plant)
     dtype = jnp.result_type(plant.jbar)
     # The plant's dtype rules: gains and scenario numbers of another precision (e.g. float64
     # positions from a PSO under x64 with a float32 plant) are cast, so the scan carry is typed.
     gains, scen = cast_inputs(gains, scen, dtype)
     true_plant = plants.scale_inertia(plant, scen.inertia_scale)
-    nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, dtype))
-    ref = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.reference)
-    dist = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.disturbance)
-    key = jax.random.PRNGKey(0) if scen.key is None else scen.key
-    noise = scenarios.noise_samples(dist, key, cfg.n_steps, n, dtype)
-    h = cfg.dt / cfg.substeps
-    step_fn = integrators.get(cfg.integrator)
-
-    q_r0, qd_r0, qdd_r0 = scenarios.reference_at(ref, jnp.zeros((), dtype))
-    q0 = q_r0 - _broadcast(scen.initial_error, n, dtype)
-    qd0 = qd_r0 - _broadcast(scen.initial_velocity_error, n, dtype)
-    ps0 = plants.rest_state(true_plant, q0, qd0, cfg.rigid)
-    obs0 = Observation(jnp.zeros((), dtype), ps0.q, ps0.qd, q_r0, qd_r0, qdd_r0)
+    setup = loop_setup(plant, n, dtype, scen, cfg)
+    nominal, h, step_fn = setup.nominal, setup.h, setup.step_fn
+    ps0 = plants.rest_state(true_plant, setup.q0, setup.qd0, cfg.rigid)
+    obs0 = initial_observation(setup, ps0.q, ps0.qd)
     carry0 = Carry(
         ps0,
         controller.init(gains, nominal, obs0),
@@ -111,39 +177,33 @@ def closed_loop(plant: Plant, controller: Controller, gains, scen: Scenario, cfg
 
     def body(carry: Carry, k):
         t = k * nominal.dt
-        q_r, qd_r, qdd_r = scenarios.reference_at(ref, t)
+        q_r, qd_r, qdd_r = scenarios.reference_at(setup.ref, t)
         ps = carry.plant_state
         out, ctrl_state = controller.step(
             gains, nominal, carry.ctrl_state, Observation(t, ps.q, ps.qd, q_r, qd_r, qdd_r)
         )
         tau = jnp.clip(out.tau, -true_plant.torque_limit, true_plant.torque_limit)
-        noise_k = scenarios.held_noise(dist, noise, k, nominal.dt)
+        noise_k = scenarios.held_noise(setup.dist, setup.noise, k, nominal.dt)
 
         def substep(state, j):
-            tau_d = scenarios.deterministic_disturbance_at(dist, t + j * h) + noise_k
+            tau_d = scenarios.deterministic_disturbance_at(setup.dist, t + j * h) + noise_k
             return integrate(state, tau, tau_d), tau_d
 
         new_ps, tau_d = jax.lax.scan(substep, ps, jnp.arange(cfg.substeps, dtype=dtype))
         qdd0, _ = plants.acceleration(true_plant, ps, tau, tau_d[0], cfg.rigid)
         d = tau - nominal.jbar * qdd0
 
-        finite = jnp.all(
-            jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(new_ps)])
-        )
         bad = (
-            ~finite | jnp.any(jnp.abs(new_ps.q) > Q_LIMIT) | jnp.any(jnp.abs(new_ps.qd) > QD_LIMIT)
+            ~all_finite(new_ps)
+            | jnp.any(jnp.abs(new_ps.q) > Q_LIMIT)
+            | jnp.any(jnp.abs(new_ps.qd) > QD_LIMIT)
         )
-        diverged = carry.diverged | bad
-        t_div = jnp.where(bad & ~carry.diverged, t + nominal.dt, carry.t_diverged)
-        keep = lambda new, old: jnp.where(diverged, old, new)  # noqa: E731
-        new_carry = Carry(
-            jax.tree_util.tree_map(keep, new_ps, ps),
-            jax.tree_util.tree_map(keep, ctrl_state, carry.ctrl_state),
-            diverged,
-            t_div,
-        )
+        diverged, t_div, (kept_ps, kept_ctrl) = freeze(
+            carry.diverged, carry.t_diverged, bad, t + nominal.dt,
+            (new_ps, ctrl_state), (ps, carry.ctrl_state),
+        )  # fmt: skip
         record = StepRecord(t, ps, tau, (q_r, qd_r, qdd_r), tau_d, d, out.d_hat, out.s)
-        return new_carry, record
+        return Carry(kept_ps, kept_ctrl, diverged, t_div), record
 
     return carry0, body, dtype
 

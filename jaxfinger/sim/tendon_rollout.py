@@ -24,17 +24,19 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..controllers.base import Controller, Nominal, Observation
+from ..controllers.base import Controller, Observation
 from ..dynamics import contact, integrators, limits, plants, tendons
 from ..dynamics.tendons import TendonPlant, TendonState
 from . import scenarios
 from .config import SimConfig, is_concrete
 from .metrics import window_mask
-from .scan import cast_inputs, chunked_scan
+from .scan import all_finite, cast_inputs, chunked_scan, freeze, initial_observation, loop_setup
 from .scenarios import Scenario
 
 __all__ = [
+    "TendonStepRecord",
     "TendonTrajectory",
+    "closed_loop",
     "contact_stats",
     "grasp_setup",
     "limit_stats",
@@ -108,8 +110,30 @@ class _Carry(NamedTuple):
     t_diverged: jax.Array
 
 
-def _b(x, n, dtype):
-    return jnp.broadcast_to(jnp.asarray(x, dtype), (n,))
+class TendonStepRecord(NamedTuple):
+    """What one control step records: `StepRecord`'s fields (so `jf.make_cost` accumulates a
+    tendon rollout as a joint one), then the tendon-level ones of `TendonTrajectory`."""
+
+    t: jax.Array
+    state: TendonState
+    tau: jax.Array  # (n,) N m, R f_cmd
+    ref: tuple
+    tau_d: jax.Array
+    d: jax.Array
+    d_hat: jax.Array
+    s: jax.Array
+    tau_cmd: jax.Array
+    feasible: jax.Array
+    torque_scale: jax.Array
+    tension_cmd: jax.Array
+    tension: jax.Array
+    motor_torque: jax.Array
+    slack: jax.Array
+    at_limit: jax.Array
+    stop_torque: jax.Array
+    fingertip: jax.Array
+    contact_force: jax.Array
+    slip_velocity: jax.Array
 
 
 def _integrate(tp: TendonPlant, step_fn, state: TendonState, u, tau_d, h):
@@ -121,9 +145,8 @@ def _integrate(tp: TendonPlant, step_fn, state: TendonState, u, tau_d, h):
 
 
 def _bad(tp: TendonPlant, st: TendonState):
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in st]))
     far = limits.outside_range(st.q, tp.link.q_min, tp.link.q_max, tp.limit_margin)
-    return ~finite | far | jnp.any(jnp.abs(st.qd) > QD_LIMIT)
+    return ~all_finite(st) | far | jnp.any(jnp.abs(st.qd) > QD_LIMIT)
 
 
 def _contact_record(tp: TendonPlant, st: TendonState):
@@ -177,39 +200,24 @@ def grasp_setup(
     return tendons.check(tp._replace(contact=obj)), scenarios.nominal()._replace(reference=ref)
 
 
-def run(tp: TendonPlant, controller: Controller, gains, scenario: Scenario, config: SimConfig):
-    """The closed-loop `TendonTrajectory` (pure; jit-, vmap- and grad-able).
-
-    Args as `jaxfinger.sim.rollout.run`; `config` resolved by `tendons.resolve_config`.
-    """
-    if not config.resolved:
-        raise ValueError("run needs a resolved SimConfig: use tendons.resolve_config(config, tp)")
+def closed_loop(tp: TendonPlant, controller: Controller, gains, scenario: Scenario, config):
+    """The initial carry, the scan body `body(carry, k) -> (carry, TendonStepRecord)` and the
+    dtype of the tendon plant's closed loop (as `jaxfinger.sim.scan.closed_loop`)."""
     n = plants.n_joints(tp.link)
     dtype = jnp.result_type(tp.link.jbar)
-    cast = lambda tree: jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), tree)  # noqa: E731
-    gains = cast(gains)
-    scen = scenario._replace(**cast({k: v for k, v in scenario._asdict().items() if k != "key"}))
+    gains, scen = cast_inputs(gains, scenario, dtype)
     true = tendons.scale_inertia(tp, scen.inertia_scale)
-    nominal = Nominal(tp.link.jbar, tp.link.torque_limit, jnp.asarray(config.dt, dtype))
-    ref = jax.tree_util.tree_map(lambda x: _b(x, n, dtype), scen.reference)
-    dist = jax.tree_util.tree_map(lambda x: _b(x, n, dtype), scen.disturbance)
-    key = jax.random.PRNGKey(0) if scen.key is None else scen.key
-    noise = scenarios.noise_samples(dist, key, config.n_steps, n, dtype)
-    h = config.dt / config.substeps
-    step_fn = integrators.get(config.integrator)
-
-    q_r0, qd_r0, qdd_r0 = scenarios.reference_at(ref, jnp.zeros((), dtype))
-    q0 = q_r0 - _b(scen.initial_error, n, dtype)
-    qd0 = qd_r0 - _b(scen.initial_velocity_error, n, dtype)
-    st0 = tendons.rest_state(true, q0, qd0)
-    obs0 = Observation(jnp.zeros((), dtype), st0.q, st0.qd, q_r0, qd_r0, qdd_r0)
+    setup = loop_setup(tp, n, dtype, scen, config)
+    nominal, h, step_fn = setup.nominal, setup.h, setup.step_fn
+    st0 = tendons.rest_state(true, setup.q0, setup.qd0)
+    obs0 = initial_observation(setup, st0.q, st0.qd)
     carry0 = _Carry(
         st0, controller.init(gains, nominal, obs0), jnp.asarray(False), jnp.asarray(jnp.inf, dtype)
     )
 
     def body(carry: _Carry, k):
         t = k * nominal.dt
-        q_r, qd_r, qdd_r = scenarios.reference_at(ref, t)
+        q_r, qd_r, qdd_r = scenarios.reference_at(setup.ref, t)
         st = carry.state
         out, ctrl_state = controller.step(
             gains, nominal, carry.ctrl_state, Observation(t, st.q, st.qd, q_r, qd_r, qdd_r)
@@ -218,25 +226,19 @@ def run(tp: TendonPlant, controller: Controller, gains, scenario: Scenario, conf
         alloc = tendons.distribute(true, tau_cmd)
         f_now = tendons.tension(true, st)
         u = tendons.motor_command(true, alloc.tension, f_now)
-        noise_k = scenarios.held_noise(dist, noise, k, nominal.dt)
+        noise_k = scenarios.held_noise(setup.dist, setup.noise, k, nominal.dt)
 
         def substep(state, j):
-            tau_d = scenarios.deterministic_disturbance_at(dist, t + j * h) + noise_k
+            tau_d = scenarios.deterministic_disturbance_at(setup.dist, t + j * h) + noise_k
             return _integrate(true, step_fn, state, u, tau_d, h), tau_d
 
         new_st, tau_d = jax.lax.scan(substep, st, jnp.arange(config.substeps, dtype=dtype))
         qdd0, _ = tendons.acceleration(true, st, u, tau_d[0])
-        bad = _bad(true, new_st)
-        diverged = carry.diverged | bad
-        t_div = jnp.where(bad & ~carry.diverged, t + nominal.dt, carry.t_diverged)
-        keep = lambda new, old: jnp.where(diverged, old, new)  # noqa: E731
-        new_carry = _Carry(
-            jax.tree_util.tree_map(keep, new_st, st),
-            jax.tree_util.tree_map(keep, ctrl_state, carry.ctrl_state),
-            diverged,
-            t_div,
-        )
-        rec = (
+        diverged, t_div, (kept_st, kept_ctrl) = freeze(
+            carry.diverged, carry.t_diverged, _bad(true, new_st), t + nominal.dt,
+            (new_st, ctrl_state), (st, carry.ctrl_state),
+        )  # fmt: skip
+        rec = TendonStepRecord(
             t,
             st,
             alloc.torque,
@@ -256,13 +258,24 @@ def run(tp: TendonPlant, controller: Controller, gains, scenario: Scenario, conf
             tendons.stop_torque(true, st),
             *_contact_record(true, st),
         )
-        return new_carry, rec
+        return _Carry(kept_st, kept_ctrl, diverged, t_div), rec
 
+    return carry0, body, dtype
+
+
+def run(tp: TendonPlant, controller: Controller, gains, scenario: Scenario, config: SimConfig):
+    """The closed-loop `TendonTrajectory` (pure; jit-, vmap- and grad-able).
+
+    Args as `jaxfinger.sim.rollout.run`; `config` resolved by `config.resolve(tp)`.
+    """
+    if not config.resolved:
+        raise ValueError("run needs a resolved SimConfig: use config.resolve(tendon_plant)")
+    carry0, body, _ = closed_loop(tp, controller, gains, scenario, config)
     final, rec = chunked_scan(body, carry0, config.n_steps)
-    t, st, tau, ref_k, tau_d, d, d_hat, s = rec[:8]
     return TendonTrajectory(
-        t, st.q, st.qd, st.theta, st.thetad, tau, ref_k[0], ref_k[1], ref_k[2], tau_d, d, d_hat,
-        s, final.diverged, final.t_diverged, *rec[8:],
+        rec.t, rec.state.q, rec.state.qd, rec.state.theta, rec.state.thetad, rec.tau,
+        rec.ref[0], rec.ref[1], rec.ref[2], rec.tau_d, rec.d, rec.d_hat, rec.s,
+        final.diverged, final.t_diverged, *rec[8:],
     )  # fmt: skip
 
 

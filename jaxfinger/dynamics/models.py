@@ -1,0 +1,105 @@
+"""What every plant model offers, whichever it is: the flexible-joint `plants.Plant` (paper
+eqs. 1-2) or the tendon-space `tendons.TendonPlant`.
+
+Code that takes "a plant" (the closed loop, costs, tuning, sweeps, the paper's experiments)
+calls these functions rather than one model's module, so both models work everywhere. The
+dispatch is on the Python type (static), never on traced values.
+
+    models.is_plant(x)                  # either model
+    models.n_joints(plant)              # n, from the shapes
+    models.scale_inertia(plant, 1.2)    # the true plant of Table 2's +20 % inertia
+    models.with_nominal(plant, jbar)    # the controllers' nominal inertia replaced
+    models.check(plant)                 # ValueError naming the first bad parameter
+    models.field_path(tp, "mass")       # "link.mass": where a parameter lives in the pytree
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from . import plants, tendons
+from .plants import Plant
+from .tendons import TendonPlant
+
+__all__ = [
+    "PLANT_TYPES",
+    "check",
+    "field_path",
+    "field_names",
+    "is_plant",
+    "is_rigid",
+    "is_tendon",
+    "n_joints",
+    "scale_inertia",
+    "with_nominal",
+]
+
+#: The plant models, for `isinstance` checks.
+PLANT_TYPES = (Plant, TendonPlant)
+
+
+def is_plant(x) -> bool:
+    """Whether `x` is a plant of either model (not a list of them: both are NamedTuples)."""
+    return isinstance(x, PLANT_TYPES)
+
+
+def is_tendon(plant) -> bool:
+    """Whether `plant` is a tendon-space `TendonPlant`."""
+    return isinstance(plant, TendonPlant)
+
+
+def n_joints(plant) -> int:
+    """Number of joints `n` (static: read from the shapes)."""
+    return plants.n_joints(plant.link if is_tendon(plant) else plant)
+
+
+def scale_inertia(plant, factor):
+    """The true plant with every inertia (links, load, rotors) scaled by `factor`; `jbar` kept."""
+    if is_tendon(plant):
+        return tendons.scale_inertia(plant, factor)
+    return plants.scale_inertia(plant, factor)
+
+
+def with_nominal(plant, jbar):
+    """The plant with the controllers' nominal inertia `jbar` (n,) kg m^2 (or batched) replaced."""
+    jbar = jnp.asarray(jbar)
+    if is_tendon(plant):
+        return plant._replace(link=plant.link._replace(jbar=jbar))
+    return plant._replace(jbar=jbar)
+
+
+def is_rigid(plant) -> bool:
+    """Whether a concrete plant has a rigid transmission (a tendon plant never has)."""
+    return False if is_tendon(plant) else plants.is_rigid(plant)
+
+
+def check(plant):
+    """Validate a concrete plant of either model; ValueError names the first bad parameter."""
+    if is_tendon(plant):
+        return tendons.check(plant)
+    if not isinstance(plant, Plant):
+        raise TypeError(f"expected a Plant or a TendonPlant, got {type(plant).__name__}")
+    return plants.check(plant)
+
+
+def field_names(plant) -> tuple[str, ...]:
+    """The physical parameters of `plant` by name (a tendon plant's own, then its links')."""
+    if is_tendon(plant):
+        own = tuple(f for f in TendonPlant._fields if f not in ("link", "contact"))
+        return own + tuple(f for f in Plant._fields if f not in own)
+    return Plant._fields
+
+
+def field_path(plant, field: str) -> str:
+    """The dotted path of parameter `field` in `plant`'s pytree, e.g. `"link.mass"`.
+
+    A tendon plant's own fields (`tendon_stiffness` in N/m, `pretension`, ...) shadow its links'
+    fields of the same name; every other link field (`mass`, `q_max`, ...) lives under `link`.
+    """
+    if field not in field_names(plant):
+        raise ValueError(
+            f"{type(plant).__name__} has no parameter {field!r}; valid: {list(field_names(plant))}"
+        )
+    if is_tendon(plant) and field not in TendonPlant._fields:
+        return f"link.{field}"
+    return field
