@@ -21,7 +21,18 @@ signed-rank test (scipy) on the held-out costs.
     python benchmarks/per_joint.py [--seeds 5] [--particles 10] [--iterations 6]
         [--refine-steps 6] [--t-final 1] [--noise-seeds 4] [--validation-seeds 4]
         [--holdout-seeds 8] [--controller ndo_nftsm] [--x64]
+        [--gains k1,K,...] [--bounds k2=40:4000,...] [--optimizer adam|lbfgs]
+        [--learning-rate LR] [--gradient auto|autodiff|smoothed] [--cache-dir DIR]
         [--out docs/benchmarks/per_joint.json]
+
+Without `--gains`/`--bounds`/`--optimizer`/`--learning-rate` the problem is the original one
+(every declared gain of the controller per joint, `jf.tune`'s default refinement):
+`python benchmarks/per_joint.py --x64` runs the problem and settings of
+`docs/benchmarks/per_joint.json` (the PSO-alone iteration count is measured, so it follows the
+load).
+`--gains` picks the tuned gains (each per joint); `--bounds name=lo:hi` gives a box (log-scaled)
+to a gain without a declared range (or overrides one); `--cache-dir` turns on JAX's persistent
+compilation cache there (compilation only: it changes no number, only the warm-up time).
 """
 
 from __future__ import annotations
@@ -57,7 +68,14 @@ def main(argv=None) -> int:
     p.add_argument("--validation-seeds", type=int, default=4)
     p.add_argument("--holdout-seeds", type=int, default=8)
     p.add_argument("--controller", default="ndo_nftsm")
-    p.add_argument("--gradient", default="auto")
+    p.add_argument("--gradient", default="auto", choices=("auto", "autodiff", "smoothed"))
+    p.add_argument("--gains", default=None, help="comma-separated gains, each tuned per joint")
+    p.add_argument(
+        "--bounds", default=None, help="comma-separated name=lower:upper boxes (log-scaled)"
+    )
+    p.add_argument("--optimizer", default=None, choices=("adam", "lbfgs"))
+    p.add_argument("--learning-rate", type=float, default=None)
+    p.add_argument("--cache-dir", default=None, help="JAX persistent compilation cache folder")
     p.add_argument("--x64", action="store_true", help="float64 (one program for every cost)")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
@@ -66,6 +84,11 @@ def main(argv=None) -> int:
 
     if args.x64:
         jax.config.update("jax_enable_x64", True)
+    if args.cache_dir:
+        os.makedirs(args.cache_dir, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", args.cache_dir)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     import numpy as np
 
     import jaxfinger as jf
@@ -74,7 +97,29 @@ def main(argv=None) -> int:
     plant = jf.plants.finger3()
     ctrl = jf.controllers.get(args.controller)
     n = jf.plants.n_joints(plant)
-    space = tuning.search_space(ctrl, per_joint=n)
+    bounds = {}
+    try:
+        for item in (args.bounds or "").split(","):
+            if item.strip():
+                name, _, box = item.partition("=")
+                lo, _, hi = box.partition(":")
+                bounds[name.strip()] = (float(lo), float(hi))
+    except ValueError:
+        p.error(f"--bounds must be name=lower:upper[,name=lower:upper...], got {args.bounds!r}")
+    names = None if args.gains is None else [g.strip() for g in args.gains.split(",") if g.strip()]
+    try:
+        if names is None and not bounds:
+            space = tuning.search_space(ctrl, per_joint=n)  # the original problem
+        else:
+            space = tuning.search_space(
+                ctrl,
+                names=names,
+                bounds=bounds or None,
+                log={b: True for b in bounds},
+                per_joint=n,
+            )
+    except ValueError as exc:
+        p.error(str(exc))
     base = tuning.boundary_layer_gains(ctrl) if "phi" in ctrl.default_gains._fields else None
     scenario = jf.scenarios.gaussian_noise(seed=0)
     common = dict(
@@ -90,6 +135,10 @@ def main(argv=None) -> int:
         kw = dict(common)
         if refine_steps > 0:
             kw.update(validation_seeds=args.validation_seeds, gradient=args.gradient)
+            if args.optimizer is not None:
+                kw.update(optimizer=args.optimizer)
+            if args.learning_rate is not None:
+                kw.update(learning_rate=args.learning_rate)
         t0 = time.perf_counter()
         res = jf.tune(
             plant,
@@ -138,6 +187,7 @@ def main(argv=None) -> int:
                 "selected": a.selected,
                 "gradient": a.refine_result.gradient,
                 "refine_message": a.refine_result.message,
+                "refine_steps_run": int(a.refine_result.n_steps_run),
                 "gains": jf.controllers.gains_to_dict(a.gains),
             },
             "alone": {

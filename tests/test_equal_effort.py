@@ -36,6 +36,7 @@ def tiny():
     return ee_lib.equal_effort(jf.plants.finger(), paper.settings(quick=True), es=TINY)
 
 
+@pytest.mark.slow
 def test_table_has_the_four_controllers_ranked_by_heldout_mse(tiny):
     rows = tiny.table.rows
     assert [r["controller"] for r in rows] == LABELS
@@ -54,6 +55,7 @@ def test_table_has_the_four_controllers_ranked_by_heldout_mse(tiny):
     assert "paper" in tiny.observation and "not one of the paper's claims" in tiny.observation
 
 
+@pytest.mark.slow
 def test_heldout_keys_are_disjoint_from_the_training_keys_of_every_controller(tiny):
     prov = tiny.provenance
     hold = {tuple(k) for k in prov["heldout_keys"]}
@@ -69,6 +71,7 @@ def test_heldout_keys_are_disjoint_from_the_training_keys_of_every_controller(ti
     assert prov["training_keys"][0] == [0, TINY.seed]  # training seed 0: PRNGKey(seed)
 
 
+@pytest.mark.slow
 def test_intervals_contain_the_mean_and_have_positive_width(tiny):
     for label, ivs in tiny.intervals.items():
         for name, iv in ivs.items():
@@ -100,6 +103,7 @@ def test_t_quantile_and_interval_match_their_definitions():
         ee_lib.t_quantile(0.975, 0)
 
 
+@pytest.mark.slow
 def test_equal_budgets(tiny):
     rows = tiny.table.rows
     for r in rows:
@@ -115,6 +119,7 @@ def test_equal_budgets(tiny):
     }
 
 
+@pytest.mark.slow
 def test_deterministic_from_its_key(tiny):
     again = ee_lib.equal_effort(jf.plants.finger(), paper.settings(quick=True), es=TINY)
     assert again.table == tiny.table

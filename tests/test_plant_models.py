@@ -61,6 +61,7 @@ def test_cost_path_equals_trajectory_metric_on_the_tendon_plant(tp):
     np.testing.assert_allclose(float(cost(CTRL.default_gains)), float(expected), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_tendon_cost_gradient_matches_finite_differences(tp):
     """Smooth tensions (softplus width 0.5 N) and a boundary layer: d cost / d kp by autodiff
     (forward and reverse) equals a central difference, float64."""
@@ -89,6 +90,7 @@ def test_simulate_batch_equals_single_rollouts(tp):
         np.testing.assert_allclose(batch.tension[i], one.tension, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_tune_on_the_tendon_plant_is_never_worse_than_its_start(tp):
     res = jf.tune(
         tp, CTRL, SCEN, key=jax.random.PRNGKey(3), n_particles=6, n_iterations=2,
@@ -99,6 +101,7 @@ def test_tune_on_the_tendon_plant_is_never_worse_than_its_start(tp):
     assert models.is_tendon(res.problem.plant)
 
 
+@pytest.mark.slow
 def test_sweep_over_link_and_tendon_fields(tp):
     """A link field (`mass`, under `link`) and a tendon field (`f_internal`) as sweep axes; each
     point equals the cost of the plant built by hand."""

@@ -78,6 +78,7 @@ def test_to_gains_works_under_vmap_and_grad():
     np.testing.assert_array_equal(back, x)
 
 
+@pytest.mark.slow
 def test_gradient_of_a_finger3_cost_wrt_a_per_joint_position_matches_central_differences():
     plant = jf.plants.finger3()
     space = tuning.search_space(PID, per_joint=3)
@@ -164,6 +165,7 @@ TINY = ["--particles", "6", "--iterations", "2", "--t-final", "0.3", "--single-s
 TINY += ["--holdout-seeds", "0", "--finalists", "0"]
 
 
+@pytest.mark.slow
 def test_tiny_per_joint_tune_on_finger3_returns_per_joint_gains():
     res = tuning.tune(
         "finger3",
@@ -188,6 +190,7 @@ def test_tiny_per_joint_tune_on_finger3_returns_per_joint_gains():
     assert set(res.on_face) <= set(res.space.names)
 
 
+@pytest.mark.slow
 def test_cli_per_joint_writes_per_joint_gains(tmp_path, capsys):
     from jaxfinger import cli
 
