@@ -79,3 +79,27 @@ def smooth_sign(x, width):
 def sat(x):
     """Saturation `clip(x, -1, 1)` (the classical boundary-layer switching function)."""
     return jnp.clip(x, -1.0, 1.0)
+
+
+def solve_spd(a, b):
+    """`a^-1 b` for a symmetric positive definite `a` (n, n), `b` (n,), by unrolled Cholesky.
+
+    `a = L L^T`, `L_jj = sqrt(a_jj - sum_k L_jk^2)`, `L_ij = (a_ij - sum_k L_ik L_jk) / L_jj`, then
+    forward and back substitution: all elementwise on scalars (n static), so it fuses into the
+    caller's kernel where a LAPACK call would not. n = 1 is `b / a`.
+    """
+    n = a.shape[-1]
+    if n == 1:
+        return b / a[..., 0]
+    low = [[None] * n for _ in range(n)]
+    for j in range(n):
+        low[j][j] = jnp.sqrt(a[j, j] - sum(low[j][k] ** 2 for k in range(j)))
+        for i in range(j + 1, n):
+            low[i][j] = (a[i, j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+    y = []
+    for i in range(n):
+        y.append((b[i] - sum(low[i][k] * y[k] for k in range(i))) / low[i][i])
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+    return jnp.stack(x)

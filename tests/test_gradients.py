@@ -33,11 +33,19 @@ def test_auto_takes_forward_mode_for_few_parameters_and_reverse_mode_for_many():
     def f(x):
         return jnp.sum(jnp.sin(x) ** 2)
 
-    few, many = jnp.ones(gradients.FORWARD_MAX), jnp.ones(gradients.FORWARD_MAX + 1)
+    lanes = gradients.FORWARD_MAX_LANES
+    few, many = jnp.ones(lanes), jnp.ones(lanes + 1)
     jaxpr_few = str(jax.make_jaxpr(gradients.value_and_grad(f))(few))
     jaxpr_many = str(jax.make_jaxpr(gradients.value_and_grad(f))(many))
     # Forward mode vmaps the tangents: the identity basis appears as an iota/eye.
     assert "iota" in jaxpr_few and "iota" not in jaxpr_many
+    # A cost over `batch` rollouts counts k x batch lanes.
+    three = jnp.ones(3)
+    batched = str(jax.make_jaxpr(gradients.value_and_grad(f, batch=lanes // 3))(three))
+    over = str(jax.make_jaxpr(gradients.value_and_grad(f, batch=lanes // 3 + 1))(three))
+    assert "iota" in batched and "iota" not in over
+    with pytest.raises(ValueError, match="batch must be an integer >= 1"):
+        gradients.value_and_grad(f, batch=0)
     for x in (few, many):
         np.testing.assert_allclose(gradients.value_and_grad(f)(x)[1], jax.grad(f)(x), rtol=1e-14)
     with pytest.raises(ValueError, match="mode must be one of"):

@@ -148,6 +148,7 @@ def chain_terms(plant, q, qd):
         hessian=jax.hessian(lambda v: kinetic_energy(plant, q, v))(qd),
         jdot=jdot,
         c=plants.coriolis_matrix(plant, q, qd),
+        cqd=plants.coriolis_vector(plant, q, qd),
         lagrange_cqd=dp_dt - jax.grad(kinetic_energy, argnums=1)(plant, q, qd),
         g=plants.gravity_torque(plant, q),
         grad_v=jax.grad(plants.potential_gravity, argnums=1)(plant, q),
@@ -189,6 +190,42 @@ def test_coriolis_matches_lagrange_equations(chain):
     got = np.einsum("bij,bj->bi", t["c"], qd)
     assert np.abs(got).max() > 1e-4
     np.testing.assert_allclose(got, t["lagrange_cqd"], rtol=1e-10, atol=1e-16)
+
+
+@pytest.mark.slow
+def test_coriolis_vector_is_the_christoffel_matrix_times_velocity(chain):
+    """The dynamics' `C q'` (one jvp and one kinetic-energy gradient) equals the Christoffel
+    matrix times `q'` and Lagrange's equations from the COM velocities."""
+    _, _, qd, t = chain
+    np.testing.assert_allclose(
+        t["cqd"], np.einsum("bij,bj->bi", t["c"], qd), rtol=1e-12, atol=1e-16
+    )
+    np.testing.assert_allclose(t["cqd"], t["lagrange_cqd"], rtol=1e-10, atol=1e-16)
+
+
+def test_inertia_matrix_matches_the_com_jacobian_form():
+    """The entry-by-entry `J(q)` equals `sum_i m_i Jv_i^T Jv_i + I_i Jw_i^T Jw_i` with `Jv_i`
+    the autodiff Jacobian of the COM positions."""
+    plant = plants.finger3()
+    q = jnp.array([0.4, -1.1, 2.3])
+    jv = jax.jacfwd(lambda q_: plants._com_positions(plant, q_))(q)
+    jw = jnp.tril(jnp.ones((3, 3)))
+    expected = jnp.einsum("i,iak,ial->kl", plant.mass, jv, jv) + jnp.einsum(
+        "i,ik,il->kl", plant.link_inertia, jw, jw
+    )
+    np.testing.assert_allclose(plants.inertia_matrix(plant, q), expected, rtol=1e-13)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_solve_spd_matches_numpy(n):
+    from jaxfinger._math import solve_spd
+
+    rng = np.random.default_rng(n)
+    m = rng.normal(size=(n, n))
+    a = m @ m.T + n * np.eye(n)
+    b = rng.normal(size=n)
+    got = np.asarray(solve_spd(jnp.asarray(a), jnp.asarray(b)))
+    np.testing.assert_allclose(got, np.linalg.solve(a, b), rtol=1e-10)
 
 
 def test_one_joint_coriolis_vanishes_and_inertia_is_parallel_axis():

@@ -29,6 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._math import solve_spd
+
 
 class Plant(NamedTuple):
     """Physical parameters of an `n`-joint tendon-driven finger (a pytree of arrays).
@@ -80,27 +82,76 @@ def _com_positions(plant: Plant, q):
     return joints + plant.com[:, None] * u
 
 
+# The chain terms below are written entry by entry (n is static and small): every operation is
+# then elementwise on scalars (on (B,) arrays under vmap), so XLA:CPU fuses a whole integrator
+# stage into a few kernels. Matrix code (Jacobians by `jacfwd`, einsums, LAPACK solves) made
+# one finger3 rollout 11x slower (docs/performance.md, "finger3").
+
+
+def _absolute_angles(q) -> list:
+    """`phi_j = q_0 + ... + q_j`, the absolute link angles, as a list of n scalars."""
+    phi, total = [], 0.0
+    for j in range(q.shape[-1]):
+        total = total + q[j]
+        phi.append(total)
+    return phi
+
+
+def _chain(plant: Plant, q):
+    """`(cos phi_j, sin phi_j, arm)` of the planar chain: lists over links, and
+    `arm(i, j)`, the lever of link j's direction in link i's COM position (`l_j` for j < i,
+    `com_i` for j = i)."""
+    phi = _absolute_angles(q)
+
+    def arm(i, j):
+        return plant.length[j] if j < i else plant.com[i]
+
+    return [jnp.cos(p) for p in phi], [jnp.sin(p) for p in phi], arm
+
+
+def _inertia_entries(plant: Plant, q) -> list:
+    """`J(q)` as an n x n nested list of scalars (see `inertia_matrix`)."""
+    n = n_joints(plant)
+    cos, sin, arm = _chain(plant, q)
+
+    def cos_between(a, b):  # cos(phi_a - phi_b)
+        return 1.0 if a == b else cos[a] * cos[b] + sin[a] * sin[b]
+
+    entries = [[None] * n for _ in range(n)]
+    for k in range(n):
+        for l in range(k, n):
+            total = 0.0
+            for i in range(l, n):
+                overlap = 0.0
+                for j in range(k, i + 1):
+                    for jj in range(l, i + 1):
+                        overlap = overlap + arm(i, j) * arm(i, jj) * cos_between(j, jj)
+                total = total + plant.mass[i] * overlap + plant.link_inertia[i]
+            entries[k][l] = entries[l][k] = total
+    return entries
+
+
 def inertia_matrix(plant: Plant, q):
     """Link inertia matrix `J(q)`, (n, n) kg m^2, symmetric positive definite.
 
-    `J = sum_i m_i Jv_i^T Jv_i + I_i Jw_i^T Jw_i` with `Jv_i = d p_i / d q` (COM velocity
-    Jacobian) and `Jw_i` the angular Jacobian (ones up to joint i).
+    `J = sum_i m_i Jv_i^T Jv_i + I_i Jw_i^T Jw_i` (`Jv_i = d p_i / d q`, the COM velocity
+    Jacobian; `Jw_i` ones up to joint i). For the planar chain, entry by entry:
+
+        J_kl = sum_{i >= max(k,l)} [ m_i sum_{j=k..i} sum_{j'=l..i} r_ij r_ij' cos(phi_j - phi_j')
+                                     + I_i ],
+
+    `phi_j` the absolute link angles, `r_ij` = `l_j` (j < i) or `com_i` (j = i).
     """
-    n = n_joints(plant)
-    if n == 1:  # closed form; avoids cos^2 + sin^2 on the hot path
+    if n_joints(plant) == 1:  # closed form; avoids cos^2 + sin^2 on the hot path
         return (plant.link_inertia + plant.mass * plant.com**2)[:, None]
-    jv = jax.jacfwd(lambda q_: _com_positions(plant, q_))(q)  # (n, 2, n)
-    jw = jnp.tril(jnp.ones((n, n), dtype=jv.dtype))  # (n, n): link i turns with joints k <= i
-    return jnp.einsum("i,iak,ial->kl", plant.mass, jv, jv) + jnp.einsum(
-        "i,ik,il->kl", plant.link_inertia, jw, jw
-    )
+    return jnp.stack([jnp.stack(row) for row in _inertia_entries(plant, q)])
 
 
 def coriolis_matrix(plant: Plant, q, qd):
     """Coriolis/centrifugal matrix `C(q, q')`, (n, n), from Christoffel symbols.
 
     `C_ij = sum_k 0.5 (dJ_ij/dq_k + dJ_ik/dq_j - dJ_jk/dq_i) q'_k`, so `J' - 2C` is
-    skew-symmetric.
+    skew-symmetric. The dynamics need only `C q'` (`coriolis_vector`, cheaper).
     """
     n = n_joints(plant)
     if n == 1:
@@ -113,23 +164,58 @@ def coriolis_matrix(plant: Plant, q, qd):
     )
 
 
+def coriolis_vector(plant: Plant, q, qd):
+    """`C(q, q') q'`, (n,) N m, in closed form for the planar chain.
+
+    Each COM's velocity-product acceleration is `-sum_{j<=i} r_ij w_j^2 u_j` (`w_j` the
+    absolute angular velocities, `u_j` the link directions); projected on the COM Jacobian
+    (`d p_i/d q_k = sum_{j=k..i} r_ij u_j^perp`, the planar rotations add no velocity products):
+
+        (C q')_k = sum_{i>=k} m_i sum_{j=k..i} sum_{j'<=i} r_ij r_ij' w_j'^2 sin(phi_j - phi_j').
+    """
+    n = n_joints(plant)
+    if n == 1:  # the zero matrix times q' (as before: one-joint programs stay bitwise the same)
+        return coriolis_matrix(plant, q, qd) @ qd
+    cos, sin, arm = _chain(plant, q)
+    omega2 = [w**2 for w in _absolute_angles(qd)]
+    out = []
+    for k in range(n):
+        total = 0.0
+        for i in range(k, n):
+            inner = 0.0
+            for j in range(k, i + 1):
+                for jj in range(i + 1):
+                    if jj != j:  # sin(phi_j - phi_j') with sin 0 = 0
+                        sine = sin[j] * cos[jj] - cos[j] * sin[jj]
+                        inner = inner + arm(i, j) * arm(i, jj) * omega2[jj] * sine
+            total = total + plant.mass[i] * inner
+        out.append(total)
+    return jnp.stack(out)
+
+
 def potential_gravity(plant: Plant, q):
-    """Gravitational potential energy, J (scalar)."""
+    """Gravitational potential energy `g sum_i m_i y_i`, J (scalar); `y_i` the COM heights."""
     return plant.gravity * jnp.sum(plant.mass * _com_positions(plant, q)[:, 1])
 
 
 def gravity_torque(plant: Plant, q):
-    """`G(q) = dV_g/dq`, (n,) N m."""
-    if n_joints(plant) == 1:
+    """`G(q) = dV_g/dq`, (n,) N m: `G_k = g sum_{i>=k} m_i sum_{j=k..i} r_ij cos(phi_j)`."""
+    n = n_joints(plant)
+    if n == 1:
         return plant.gravity * plant.mass * plant.com * jnp.cos(q)
-    return jax.grad(lambda q_: potential_gravity(plant, q_))(q)
+    cos, _, arm = _chain(plant, q)
+    return plant.gravity * jnp.stack(
+        [
+            sum(plant.mass[i] * sum(arm(i, j) * cos[j] for j in range(k, i + 1)) for i in range(k, n))
+            for k in range(n)
+        ]
+    )
 
 
 def passive_link_torque(plant: Plant, q, qd):
     """`C q' + G + b q' + k_r (q - q_rest)`, (n,) N m: the link-side torque without tendon."""
-    cq = coriolis_matrix(plant, q, qd) @ qd
     return (
-        cq
+        coriolis_vector(plant, q, qd)
         + gravity_torque(plant, q)
         + plant.link_damping * qd
         + plant.spring_stiffness * (q - plant.spring_rest)
@@ -170,9 +256,7 @@ def acceleration(plant: Plant, state: PlantState, tau, tau_d, rigid: bool = Fals
 
 
 def _solve(a, b):
-    if a.shape[-1] == 1:
-        return b / a[..., 0]
-    return jnp.linalg.solve(a, b)
+    return solve_spd(a, b)
 
 
 def energy(plant: Plant, state: PlantState, rigid: bool = False):

@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._math import solve_spd
 from . import contact as contact_mod
 from . import distribution, integrators, limits, plants
 from .plants import Plant
@@ -186,7 +187,7 @@ def acceleration(tp: TendonPlant, state: TendonState, u, tau_d):
     rhs = tp.routing @ f + stop_torque(tp, state) - passive - tau_d
     if tp.contact is not None:  # static: the pytree structure
         rhs = rhs + contact_mod.contact_force(tp.contact, link.length, state.q, state.qd)[0]
-    qdd = rhs / jq[..., 0] if jq.shape[-1] == 1 else jnp.linalg.solve(jq, rhs)
+    qdd = solve_spd(jq, rhs)
     thetadd = (u - tp.motor_damping * state.thetad - tp.pulley_radius * f) / tp.motor_inertia
     return qdd, thetadd
 

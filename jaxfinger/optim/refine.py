@@ -14,7 +14,7 @@ each step back into the box (projected steps in log space: moves along a face). 
 is autodiff, a Gaussian-smoothed estimate (`jf.optim.smoothing`), or chosen at the start
 (`gradient="auto"`); `improved` means a decrease above the noise floor (`noise_floor`).
 `optimizer="lbfgs"`: L-BFGS with optax's zoom line search (strong Wolfe) for smooth costs, its
-gradients in forward mode (`_forward_fn`); in the "box" parametrisation it line-searches along
+gradients from `jf.value_and_grad` (`_forward_fn`); in the "box" parametrisation it line-searches along
 the projected path `clip(y + t d, 0, 1)`.
 
 Non-smooth costs. The control laws use gradient-safe powers (`jaxfinger._math`), so the
@@ -36,6 +36,7 @@ bounded by the `jax.checkpoint` on the rollout's scan body (`jf.make_cost` and
 from __future__ import annotations
 
 import functools
+import math
 import os
 import time
 from collections.abc import Callable
@@ -48,6 +49,7 @@ import optax
 
 from ..io import checkpoint as checkpoint_lib
 from ..io import progress as progress_lib
+from ..sim.batch import ScenarioBatch, batch_size
 from ..sim.cost import BoundCost
 from ..sim.gradients import value_and_grad
 from . import driver
@@ -90,7 +92,7 @@ DEFAULT_LEARNING_RATE = 1e-2
 
 #: L-BFGS (memory 10) with optax's zoom line search (strong Wolfe, at most 20 trial steps,
 #: first trial step 1): for smooth costs. Each refinement step is one L-BFGS update, its line
-#: search evaluating value and gradient (forward mode) at every trial point.
+#: search evaluating value and gradient at every trial point.
 LBFGS = optax.lbfgs(
     memory_size=10,
     linesearch=optax.scale_by_zoom_linesearch(
@@ -259,8 +261,8 @@ def _gradient(loss, y, smooth_value, base, data, key, sigma_u, gradient, param, 
         return smoothing_lib.smoothed_value_and_grad(
             f, y, key, _sigma_y(y, sigma_u, param), n_pairs
         )
-    # Forward mode for the few tuned coordinates (about 2 forward passes), reverse beyond.
-    return value_and_grad(loss)(y, smooth_value, base, data)
+    # Forward mode for few tuned coordinates x rollouts (about 2 forward passes), reverse beyond.
+    return value_and_grad(loss, batch=_rollouts(data))(y, smooth_value, base, data)
 
 
 _STATIC = ("cost", "space", "optimizer", "smooth_gain", "param", "gradient", "n_pairs")
@@ -304,12 +306,19 @@ def _step(
     return new_y, new_state, value, true_value, jnp.linalg.norm(grad), finite
 
 
+def _rollouts(data) -> int:
+    """Rollouts one cost evaluation runs: the sizes of the `ScenarioBatch`es in `data` (static
+    shapes), 1 without one; `jf.value_and_grad` weighs forward mode's tangents by it."""
+    sizes = [batch_size(d) for d in data if isinstance(d, ScenarioBatch)]
+    return max(1, math.prod(sizes))
+
+
 def _forward_fn(loss, smooth_value, base, data):
-    """`y -> loss(y, ...)` whose reverse-mode derivative is computed in forward mode.
+    """`y -> loss(y, ...)` whose reverse-mode derivative `jf.value_and_grad` computes.
 
     optax's zoom line search differentiates its `value_fn` with `jax.value_and_grad`; this
-    `custom_vjp` makes that one forward pass over the few tuned coordinates
-    (`jf.value_and_grad(mode="auto")`) instead of a backward pass through the rollout.
+    `custom_vjp` differentiates with `jf.value_and_grad(mode="auto")`: one forward pass over
+    the tuned coordinates where they are few, a backward pass otherwise.
     """
 
     def f(y):
@@ -320,7 +329,7 @@ def _forward_fn(loss, smooth_value, base, data):
         return f(y)
 
     def fwd(y):
-        return value_and_grad(f)(y)
+        return value_and_grad(f, batch=_rollouts(data))(y)
 
     def bwd(grad, ct):
         return (ct * grad,)
@@ -418,7 +427,7 @@ def check_optimizer(optimizer, learning_rate=None, gradient: str = "autodiff") -
 def _probe(y, smooth_value, base, data, key, sigma_u, *, cost, space, smooth_gain, param, n_pairs):
     """Both gradient estimates at `y` (autodiff, smoothed) for `choose_gradient`."""
     loss = functools.partial(_loss, cost=cost, space=space, smooth_gain=smooth_gain, param=param)
-    _, g_ad = value_and_grad(loss)(y, smooth_value, base, data)
+    _, g_ad = value_and_grad(loss, batch=_rollouts(data))(y, smooth_value, base, data)
     _, g_s = _gradient(loss, y, smooth_value, base, data, key, sigma_u, "smoothed", param, n_pairs)
     return g_ad, g_s
 
@@ -476,7 +485,7 @@ def refine(
       data: extra arguments of `cost` (a tuple of pytrees).
       optimizer: "adam" (or None: `DEFAULT_OPTIMIZER`, Adam with its learning rate as data),
         "lbfgs" (`LBFGS`: L-BFGS with a zoom line search, one update with its line search per
-        step, forward-mode gradients; for smooth costs; with `gradient="auto"` choosing the
+        step, `jf.value_and_grad` gradients; for smooth costs; with `gradient="auto"` choosing the
         smoothed gradient it falls back to Adam, reported in `optimizer`), or any optax
         `GradientTransformation` acting on `y`. L-BFGS and the box: "logit" is unconstrained;
         "box" line-searches along the projected path `clip(y + t d, 0, 1)` and projects the

@@ -131,7 +131,7 @@ def _programs(controller, config, objective):
         plant, scen = _unravel(theta, layout)
         return cost(gains, plant, scen._replace(key=key))
 
-    # Forward mode for up to FORWARD_MAX data fields (reverse mode beyond): see sim/gradients.
+    # Forward mode for up to FORWARD_MAX_LANES data fields (reverse mode beyond): see sim/gradients.
     grad = jax.jit(value_and_grad(value), static_argnums=1)
     batch = jax.jit(jax.vmap(value, (0, None, None, None)), static_argnums=1)
     return grad, batch

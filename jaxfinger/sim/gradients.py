@@ -8,8 +8,12 @@ stored trajectory: the k directional derivatives of `k` parameters are k tangent
 through one forward scan, batched with `vmap`, which vectorises across them. For a few gains
 this costs about two forward passes.
 
-    vg = jf.value_and_grad(cost)            # forward mode up to FORWARD_MAX parameters
+    vg = jf.value_and_grad(cost)            # forward mode up to FORWARD_MAX_LANES parameters
     value, grad = vg(gains, plant, scenario)
+    vg = jf.value_and_grad(cost, batch=8)   # a cost over 8 rollouts: k x 8 tangent lanes
+
+Forward mode's cost grows with `k x B` (k differentiated numbers, `B` rollouts inside the cost);
+reverse mode's stays a fixed multiple of the `B`-rollout forward pass.
 
 The gradient is exact in both modes (the same derivative, summed in another order: they agree
 to float rounding, tests/test_gradients.py).
@@ -23,12 +27,14 @@ import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
-__all__ = ["FORWARD_MAX", "MODES", "forward_value_and_grad", "value_and_grad"]
+__all__ = ["FORWARD_MAX_LANES", "MODES", "forward_value_and_grad", "value_and_grad"]
 
-#: Up to this many differentiated numbers, `mode="auto"` takes forward mode. Measured on the
-#: reference rollout (docs/performance.md): 3 parameters cost ~2 forward passes in forward
-#: mode against 20-180 in reverse mode; forward mode grows about linearly with the count.
-FORWARD_MAX = 64
+#: `mode="auto"` takes forward mode while `k x batch` (differentiated numbers times rollouts in
+#: the cost) is at most this. Measured (`benchmarks/gradient_modes.py`, float64, 1 s,
+#: docs/performance.md "Gradients"): forward mode wins at 3 x 8 on `finger` and `finger3`
+#: (1.2-3.1x against 3.4-3.7x the forward pass) and at 7 x 1; reverse mode wins at 9 x 4
+#: (3.5x against 5.6x), 12 x 4 and 7 x 64.
+FORWARD_MAX_LANES = 24
 MODES = ("auto", "forward", "reverse")
 
 
@@ -61,20 +67,27 @@ def forward_value_and_grad(f: Callable, argnums: int = 0) -> Callable:
     return vg
 
 
-def value_and_grad(f: Callable, argnums: int = 0, mode: str = "auto") -> Callable:
+def value_and_grad(
+    f: Callable, argnums: int = 0, mode: str = "auto", batch: int = 1
+) -> Callable:
     """`jax.value_and_grad(f, argnums)` that takes forward mode when it is cheaper.
 
     Args:
       f: scalar function of pytrees.
       argnums: the argument to differentiate (an int).
-      mode: "forward", "reverse" (`jax.value_and_grad`), or "auto": forward for at most
-        :data:`FORWARD_MAX` scalars in `args[argnums]` (a static shape, decided at trace time).
+      mode: "forward", "reverse" (`jax.value_and_grad`), or "auto": forward while
+        `k x batch <= FORWARD_MAX_LANES`, `k` the scalars in `args[argnums]` (a static shape,
+        decided at trace time).
+      batch: rollouts one call of `f` runs (e.g. the seeds of a robust cost); only "auto"
+        reads it.
 
     Returns:
       `vg(*args) -> (value, grad)`, traceable (jit, vmap).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if isinstance(batch, bool) or not (isinstance(batch, int) and batch >= 1):
+        raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
     forward = forward_value_and_grad(f, argnums)
     reverse = jax.value_and_grad(f, argnums)
     if mode == "forward":
@@ -84,6 +97,6 @@ def value_and_grad(f: Callable, argnums: int = 0, mode: str = "auto") -> Callabl
 
     def vg(*args):
         size = sum(jnp.size(leaf) for leaf in jax.tree.leaves(args[argnums]))
-        return (forward if size <= FORWARD_MAX else reverse)(*args)
+        return (forward if size * batch <= FORWARD_MAX_LANES else reverse)(*args)
 
     return vg
