@@ -99,7 +99,8 @@ def main(argv=None) -> int:
             }
             rows.append(row)
             print(
-                f"{plant_name:8s} {ctrl_name:9s} k={space.dim:2d} B={b}: pass {t_pass * 1e3:7.1f} ms"
+                f"{plant_name:8s} {ctrl_name:9s} k={space.dim:2d} B={b}: "
+                f"pass {t_pass * 1e3:7.1f} ms"
                 f"  forward {t_f / t_pass:5.1f}x  reverse {t_r / t_pass:5.1f}x"
                 f"  forward/reverse {t_f / t_r:4.2f}  (load {row['load']:.1f})",
                 flush=True,

@@ -12,6 +12,8 @@ Arms, for each PSO key `s` (the same training/held-out seeds for every `s`):
 - "pso alone": `jf.tune(..., n_iterations=I_pso, refine_steps=0)`, with `I_pso` the iteration
   count whose measured (warm, compiled) wall time matches the refine arm's: `I_pso = I +
   round(t_refinement / t_iteration)` from a timed warm-up of both arms on a throw-away key.
+  With `--match-each-key`, `I_pso` is recomputed for each key from that key's own refine-arm
+  wall time (the refinement's cost varies with its line searches and the load).
 
 Wall times of every run are recorded (compile excluded: every program is compiled in the
 warm-up), so the equal-time claim can be checked in the JSON. Statistic: relative held-out
@@ -23,6 +25,7 @@ signed-rank test (scipy) on the held-out costs.
         [--holdout-seeds 8] [--controller ndo_nftsm] [--x64]
         [--gains k1,K,...] [--bounds k2=40:4000,...] [--optimizer adam|lbfgs]
         [--learning-rate LR] [--gradient auto|autodiff|smoothed] [--cache-dir DIR]
+        [--match-each-key]
         [--out docs/benchmarks/per_joint.json]
 
 Without `--gains`/`--bounds`/`--optimizer`/`--learning-rate` the problem is the original one
@@ -77,6 +80,11 @@ def main(argv=None) -> int:
     p.add_argument("--learning-rate", type=float, default=None)
     p.add_argument("--cache-dir", default=None, help="JAX persistent compilation cache folder")
     p.add_argument("--x64", action="store_true", help="float64 (one program for every cost)")
+    p.add_argument(
+        "--match-each-key",
+        action="store_true",
+        help="give PSO alone, per key, the iterations that fit that key's refine-arm wall time",
+    )
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
 
@@ -175,7 +183,10 @@ def main(argv=None) -> int:
     rows = []
     for seed in range(args.seeds):
         a, ta = run(seed, args.iterations, args.refine_steps)
-        b, tb = run(seed, iters_alone, 0)
+        iters_key = iters_alone
+        if args.match_each_key:  # this key's refine-arm time, not the warm-up's
+            iters_key = args.iterations + max(0, round((ta - t_p) / per_iter))
+        b, tb = run(seed, iters_key, 0)
         row = {
             "seed": seed,
             "refined": {
@@ -196,6 +207,7 @@ def main(argv=None) -> int:
                 "train": b.cost,
                 "wall_s": tb,
                 "selected": b.selected,
+                "iterations": iters_key,
                 "gains": jf.controllers.gains_to_dict(b.gains),
             },
             "load": load(),

@@ -85,7 +85,7 @@ def _com_positions(plant: Plant, q):
 # The chain terms below are written entry by entry (n is static and small): every operation is
 # then elementwise on scalars (on (B,) arrays under vmap), so XLA:CPU fuses a whole integrator
 # stage into a few kernels. Matrix code (Jacobians by `jacfwd`, einsums, LAPACK solves) made
-# one finger3 rollout 11x slower (docs/performance.md, "finger3").
+# one finger3 rollout 10x slower (docs/performance.md, "finger3").
 
 
 def _absolute_angles(q) -> list:
@@ -206,7 +206,10 @@ def gravity_torque(plant: Plant, q):
     cos, _, arm = _chain(plant, q)
     return plant.gravity * jnp.stack(
         [
-            sum(plant.mass[i] * sum(arm(i, j) * cos[j] for j in range(k, i + 1)) for i in range(k, n))
+            sum(
+                plant.mass[i] * sum(arm(i, j) * cos[j] for j in range(k, i + 1))
+                for i in range(k, n)
+            )
             for k in range(n)
         ]
     )

@@ -14,8 +14,8 @@ each step back into the box (projected steps in log space: moves along a face). 
 is autodiff, a Gaussian-smoothed estimate (`jf.optim.smoothing`), or chosen at the start
 (`gradient="auto"`); `improved` means a decrease above the noise floor (`noise_floor`).
 `optimizer="lbfgs"`: L-BFGS with optax's zoom line search (strong Wolfe) for smooth costs, its
-gradients from `jf.value_and_grad` (`_forward_fn`); in the "box" parametrisation it line-searches along
-the projected path `clip(y + t d, 0, 1)`.
+gradients from `jf.value_and_grad` (`_forward_fn`); in the "box" parametrisation it
+line-searches along the projected path `clip(y + t d, 0, 1)`.
 
 Non-smooth costs. The control laws use gradient-safe powers (`jaxfinger._math`), so the
 gradients are finite; but a sign reaching term (NDO-NFTSM with `phi = 0`) makes the cost rough

@@ -31,9 +31,9 @@ __all__ = ["FORWARD_MAX_LANES", "MODES", "forward_value_and_grad", "value_and_gr
 
 #: `mode="auto"` takes forward mode while `k x batch` (differentiated numbers times rollouts in
 #: the cost) is at most this. Measured (`benchmarks/gradient_modes.py`, float64, 1 s,
-#: docs/performance.md "Gradients"): forward mode wins at 3 x 8 on `finger` and `finger3`
-#: (1.2-3.1x against 3.4-3.7x the forward pass) and at 7 x 1; reverse mode wins at 9 x 4
-#: (3.5x against 5.6x), 12 x 4 and 7 x 64.
+#: docs/performance.md "Gradients"): forward mode is 1.3-2.5x cheaper than reverse mode at
+#: 3 x 1 to 3 x 8 (`finger`, `finger3`); from 9 x 4 on `finger3` reverse mode is level or up to
+#: 1.15x cheaper (12 x 8), and at 7 x 64 on `finger` 1.2x.
 FORWARD_MAX_LANES = 24
 MODES = ("auto", "forward", "reverse")
 
@@ -67,9 +67,7 @@ def forward_value_and_grad(f: Callable, argnums: int = 0) -> Callable:
     return vg
 
 
-def value_and_grad(
-    f: Callable, argnums: int = 0, mode: str = "auto", batch: int = 1
-) -> Callable:
+def value_and_grad(f: Callable, argnums: int = 0, mode: str = "auto", batch: int = 1) -> Callable:
     """`jax.value_and_grad(f, argnums)` that takes forward mode when it is cheaper.
 
     Args:
