@@ -88,10 +88,9 @@ def main(argv=None) -> int:
         "summary": summary,
     }
     if args.out:
-        tmp = args.out + ".tmp"
-        with open(tmp, "w") as fh:
-            json.dump(out, fh, indent=2)
-        os.replace(tmp, args.out)
+        from jaxfinger.io.provenance import atomic_write_json
+
+        atomic_write_json(args.out, out)
     return 0
 
 

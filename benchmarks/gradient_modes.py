@@ -14,7 +14,6 @@ forward pass. This measures both, warm, on the robust tuning objective
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -114,10 +113,9 @@ def main(argv=None) -> int:
         "machine": machine_info(),
     }
     if args.out:
-        tmp = args.out + ".tmp"
-        with open(tmp, "w") as fh:
-            json.dump(out, fh, indent=2)
-        os.replace(tmp, args.out)
+        from jaxfinger.io.provenance import atomic_write_json
+
+        atomic_write_json(args.out, out)
     return 0
 
 
