@@ -36,7 +36,6 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from . import reproduce, simulate, sweep, tune
 from .common import (
     PROG,
     CLIError,
@@ -53,7 +52,10 @@ __all__ = ["PROG", "CLIError", "build_parser", "main"]
 
 def build_parser() -> argparse.ArgumentParser:
     """The `jaxfinger` parser with every subcommand."""
+    # Imported here, not at the top: `main` has its signal handlers in place by now, so a
+    # Ctrl-C during these imports (numpy, about 0.2 s) is one line and 130, not a traceback.
     from .. import __version__
+    from . import reproduce, simulate, sweep, tune
 
     parser = Parser(
         prog=PROG,
@@ -123,6 +125,26 @@ def _end_if_peer_failure(err: BaseException) -> None:
         distributed.abandon(distributed.EXIT_PEER_FAILURE)
 
 
+def _interrupted(signals: _Signals, entry_point: bool) -> int:
+    """The exit status of an interrupted command; from the `jaxfinger` entry point, leave at once.
+
+    An XLA computation dispatched before the signal may still be running on XLA's threads (it
+    cannot be cancelled). Interpreter finalisation under it can crash the process (SIGSEGV seen on
+    a loaded machine), and a JAX timer thread started just before the signal would hold the exit
+    for a minute; so the entry point flushes its streams and ends without finalisation. Every
+    file was written or removed before this point (atomic writers, checkpoints).
+    """
+    status = signals.status()
+    if entry_point:  # no import here: the signal may have cut an import short
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(status)
+    return status
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point (`jaxfinger = "jaxfinger.cli:main"`): returns the exit status.
 
@@ -147,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     _end_if_peer_failure(err)
                 raise
             if rc == 130:  # the subcommand handled the interrupt and said so
-                return signals.status()
+                return _interrupted(signals, entry_point=argv is None)
             if signals.received is not None:  # swallowed by a library: still an interrupt
                 raise KeyboardInterrupt
             return rc
@@ -156,4 +178,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         except KeyboardInterrupt:
             name = "terminated" if signals.received == signal.SIGTERM else "interrupted"
             print(f"{PROG}: {name}", file=sys.stderr)
-            return signals.status()
+            return _interrupted(signals, entry_point=argv is None)
