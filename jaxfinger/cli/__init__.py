@@ -153,7 +153,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     first, so `--resume` continues.
 
     Args:
-      argv: arguments without the program name (default `sys.argv[1:]`).
+      argv: arguments without the program name (default `sys.argv[1:]`). `None` means the
+        `jaxfinger` entry point: an interrupted run then ends the process itself (`os._exit`,
+        see `_interrupted`); with a list, `main` returns the status to its caller.
     """
     with _Signals() as signals:
         try:
