@@ -13,7 +13,10 @@ Arms, for each PSO key `s` (the same training/held-out seeds for every `s`):
   count whose measured (warm, compiled) wall time matches the refine arm's: `I_pso = I +
   round(t_refinement / t_iteration)` from a timed warm-up of both arms on a throw-away key.
   With `--match-each-key`, `I_pso` is recomputed for each key from that key's own refine-arm
-  wall time (the refinement's cost varies with its line searches and the load).
+  wall time (the refinement's cost varies with its line searches and the load). Prefer it:
+  with `gradient="auto"` the timed throw-away key can take another gradient path than the
+  compiled one, so its "warm" time can include compilation (2026-12-17: 31.8 s timed against
+  12-16 s per key, docs/tuning.md "Per-joint NFTSM after the finger3 speed-up").
 
 Wall times of every run are recorded (compile excluded: every program is compiled in the
 warm-up), so the equal-time claim can be checked in the JSON. Statistic: relative held-out
