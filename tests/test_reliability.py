@@ -735,6 +735,27 @@ def test_ctrl_c_at_any_moment_of_simulate_is_one_line_and_130(tmp_path, delay):
     assert not (tmp_path / "a.npz").exists()
 
 
+def test_a_signal_inside_an_import_is_delivered_after_the_import(tmp_path, monkeypatch):
+    """A KeyboardInterrupt raised while a C extension initialises aborts the process, so
+    `_Signals` defers a signal that lands inside an import until the import has finished."""
+    (tmp_path / "jf_slow_module.py").write_text(
+        "import os, signal, time\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "t0 = time.monotonic()\n"
+        "while time.monotonic() - t0 < 0.2:  # the signal is re-sent every 10 ms meanwhile\n"
+        "    pass\n"
+        "DONE = True\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with cli._Signals() as signals, pytest.raises(KeyboardInterrupt):
+        try:
+            import jf_slow_module  # noqa: F401
+        except KeyboardInterrupt:
+            pytest.fail("the signal was raised inside the import")
+        time.sleep(2.0)  # the deferred signal lands here
+    assert sys.modules.pop("jf_slow_module").DONE and signals.received == signal.SIGINT
+
+
 # --- the README runs as pasted ------------------------------------------------------------------
 
 README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "README.md")

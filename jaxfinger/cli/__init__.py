@@ -36,6 +36,7 @@ import sys
 import threading
 from collections.abc import Sequence
 
+from .._process import exit_now
 from .common import (
     PROG,
     CLIError,
@@ -71,11 +72,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _in_gc_callback(frame) -> bool:
-    """True when `frame` runs inside a `gc.callbacks` function (e.g. JAX's `_xla_gc_callback`)."""
+_IMPORT_MACHINERY = ("<frozen importlib._bootstrap>", "<frozen importlib._bootstrap_external>")
+
+
+def _must_defer(frame) -> bool:
+    """True when a KeyboardInterrupt raised at `frame` would do harm: inside a `gc.callbacks`
+    function (e.g. JAX's `_xla_gc_callback`; Python prints and ignores the exception), or inside
+    an import (a C extension's module initialisation, e.g. jaxlib's, aborts the process when
+    Python code it calls raises; seen as SIGABRT 0.4 s into `jaxfinger simulate`). Only the
+    frames below `main` count: whoever called `main` may itself be inside an import."""
     codes = {getattr(cb, "__code__", None) for cb in gc.callbacks}
-    while frame is not None:
-        if frame.f_code in codes:
+    while frame is not None and frame.f_code is not main.__code__:
+        if frame.f_code in codes or frame.f_code.co_filename in _IMPORT_MACHINERY:
             return True
         frame = frame.f_back
     return False
@@ -84,8 +92,8 @@ def _in_gc_callback(frame) -> bool:
 class _Signals:
     """SIGINT and SIGTERM raise KeyboardInterrupt (so runs checkpoint and exit cleanly), and are
     remembered: an interrupt that a library swallowed still ends the command with 128 + signal
-    number. A signal that lands inside a garbage-collection callback, where Python would print
-    and ignore the exception, is delivered again 10 ms later, outside it."""
+    number. A signal that lands inside a garbage-collection callback or an import
+    (`_must_defer`) is delivered again 10 ms later, until it lands outside them."""
 
     def __init__(self):
         self.received: int | None = None
@@ -93,7 +101,7 @@ class _Signals:
 
     def _handle(self, signum, frame):
         self.received = signum
-        if _in_gc_callback(frame):
+        if _must_defer(frame):
             threading.Timer(0.01, os.kill, (os.getpid(), signum)).start()
             return
         raise KeyboardInterrupt
@@ -135,13 +143,8 @@ def _interrupted(signals: _Signals, entry_point: bool) -> int:
     file was written or removed before this point (atomic writers, checkpoints).
     """
     status = signals.status()
-    if entry_point:  # no import here: the signal may have cut an import short
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(status)
+    if entry_point:  # `exit_now` was imported with this module: the signal may cut an import
+        exit_now(status)
     return status
 
 

@@ -34,13 +34,13 @@ outputs, checkpoints and manifests are written once; progress is printed once.
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Mapping
 from typing import Any
 
 import jax
 import numpy as np
 
+from .._process import exit_now
 from ..io import files
 
 __all__ = [
@@ -499,9 +499,4 @@ def abandon(status: int = EXIT_PEER_FAILURE) -> None:
     After a peer died, JAX's normal shutdown would wait for it (``shutdown_timeout``) and then
     abort with a page of C++ logs; flush and leave instead.
     """
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(status)
+    exit_now(status)
