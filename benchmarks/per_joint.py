@@ -65,14 +65,23 @@ def sign_test(diffs) -> float:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--particles", type=int, default=10)
-    p.add_argument("--iterations", type=int, default=6)
-    p.add_argument("--refine-steps", type=int, default=6)
-    p.add_argument("--t-final", type=float, default=1.0)
-    p.add_argument("--noise-seeds", type=int, default=4)
-    p.add_argument("--validation-seeds", type=int, default=4)
-    p.add_argument("--holdout-seeds", type=int, default=8)
+    p.add_argument("--seeds", type=int, default=5, help="PSO keys 0..N-1, one pair of arms each")
+    p.add_argument("--particles", type=int, default=10, help="swarm size")
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=6,
+        help="PSO iterations of the refine arm (PSO alone gets more)",
+    )
+    p.add_argument("--refine-steps", type=int, default=6, help="refinement steps")
+    p.add_argument("--t-final", type=float, default=1.0, help="horizon of each rollout (s)")
+    p.add_argument("--noise-seeds", type=int, default=4, help="training noise seeds")
+    p.add_argument(
+        "--validation-seeds", type=int, default=4, help="seeds that accept refinement iterates"
+    )
+    p.add_argument(
+        "--holdout-seeds", type=int, default=8, help="held-out seeds, never used in tuning"
+    )
     p.add_argument("--controller", default="ndo_nftsm")
     p.add_argument("--gradient", default="auto", choices=("auto", "autodiff", "smoothed"))
     p.add_argument("--gains", default=None, help="comma-separated gains, each tuned per joint")
