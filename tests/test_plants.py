@@ -194,8 +194,8 @@ def test_coriolis_matches_lagrange_equations(chain):
 
 @pytest.mark.slow
 def test_coriolis_vector_is_the_christoffel_matrix_times_velocity(chain):
-    """The dynamics' `C q'` (one jvp and one kinetic-energy gradient) equals the Christoffel
-    matrix times `q'` and Lagrange's equations from the COM velocities."""
+    """The dynamics' closed-form `C q'` (`coriolis_vector`) equals the Christoffel matrix times
+    `q'` and Lagrange's equations from the COM velocities."""
     _, _, qd, t = chain
     np.testing.assert_allclose(
         t["cqd"], np.einsum("bij,bj->bi", t["c"], qd), rtol=1e-12, atol=1e-16

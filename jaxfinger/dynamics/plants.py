@@ -250,16 +250,12 @@ def acceleration(plant: Plant, state: PlantState, tau, tau_d, rigid: bool = Fals
     if rigid:
         total = jq + jnp.diag(plant.motor_inertia)
         rhs = tau - passive - plant.motor_damping * state.qd - tau_d
-        qdd = _solve(total, rhs)
+        qdd = solve_spd(total, rhs)
         return qdd, qdd
     tendon = tendon_torque(plant, state)
-    qdd = _solve(jq, tendon - passive - tau_d)
+    qdd = solve_spd(jq, tendon - passive - tau_d)
     thetadd = (tau - plant.motor_damping * state.thetad - tendon) / plant.motor_inertia
     return qdd, thetadd
-
-
-def _solve(a, b):
-    return solve_spd(a, b)
 
 
 def energy(plant: Plant, state: PlantState, rigid: bool = False):
