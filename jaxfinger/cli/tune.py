@@ -34,8 +34,6 @@ Bad input raises `CLIError` (one line on stderr, exit status 2); Ctrl-C checkpoi
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import math
 import os
 import sys
@@ -313,35 +311,15 @@ def _validate(args) -> None:
         require_positive(args.smooth_phi, "--smooth-phi")
 
 
-def _history_csv(names, hist) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["iteration", "best_fitness", "mean_fitness", *[f"best_{n}" for n in names]])
-    best = np.asarray(hist.best_fitness, dtype=float)
-    mean = np.asarray(hist.mean_fitness, dtype=float)
-    pos = np.asarray(hist.best_position, dtype=float)
-    for i in range(best.shape[0]):
-        row = [best[i], mean[i], *pos[i]]
-        writer.writerow([i + 1, *[repr(float(v)) for v in row]])
-    return buf.getvalue()
-
-
-def _refine_csv(history) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["step", "cost", "true_cost", "grad_norm", "smoothing"])
-    for k in range(np.asarray(history.cost).shape[0]):
-        writer.writerow(
-            [k, *[repr(float(np.asarray(getattr(history, f))[k])) for f in history._fields]]
-        )
-    return buf.getvalue()
-
-
 def run(args) -> int:
     """Run `jaxfinger tune` for parsed arguments; returns the exit status (130 on Ctrl-C)."""
     from ..io import files, manifest
 
     _validate(args)
+    try:
+        parts = _parts(args)  # every bad input fails here, before the folder is claimed
+    except (ValueError, TypeError) as err:
+        raise CLIError(err) from None
     out = os.path.abspath(args.out or os.path.join("results", f"tune_{args.controller}"))
     try:
         previous = manifest.claim(
@@ -369,7 +347,7 @@ def run(args) -> int:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            rc = _run(args, out, produced)
+            rc = _run(args, out, parts, produced)
         for w in caught if rc == 0 else ():  # one line each, no file/line noise
             print(f"{PROG} tune: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
         status = "complete" if rc == 0 else "failed"
@@ -393,93 +371,93 @@ _MARKERS = ("best_gains.json", "tune_provenance.json")
 _CHECKPOINTS = (os.path.join("checkpoints", "pso.npz"), os.path.join("checkpoints", "refine.npz"))
 
 
-def _run(args, out: str, written: list[str]) -> int:
-    import jax
-
-    from .. import controllers, paper
-    from ..dynamics import models, plants
-    from ..io import files, provenance
+def _parts(args):
+    """`(problem, stages, seeds, scenario description)` of the arguments (validated here, before
+    any file is touched)."""
+    from .. import controllers
+    from ..dynamics import plants
     from ..optim import pso, refine, tuning
-    from ..plotting import tuning as tuning_plots
-    from ..sim import metrics, rollout, scenarios
-    from ..sim.batch import as_batch
+    from ..optim.aggregates import as_aggregate
+    from ..optim.problem import Problem
+    from ..optim.seeds import Seeds
+    from ..optim.stages import GRADIENTS, PSO, Refine
+    from ..sim import scenarios
     from ..sim.config import SimConfig
 
-    t_start = time.perf_counter()
     plant = plants.get(args.plant)
-    ctrl = controllers.get(args.controller)
     if args.robust:
         kinds = tuple(k.strip() for k in args.disturbances.split(",") if k.strip())
-        batch = tuning.robust_batch(
-            plant,
-            args.noise_seeds,
-            tuple(_floats(args.inertia, "inertia")),
-            disturbances=kinds,
-            seed=args.seed,
+        inertia = _floats(args.inertia, "inertia")
+        scenario = tuning.robust_batch(
+            plant, args.noise_seeds, tuple(inertia), disturbances=kinds, seed=args.seed
         )
-        scenario_desc = {
+        desc = {
             "robust": True,
             "noise_seeds": args.noise_seeds,
-            "inertia": _floats(args.inertia, "inertia"),
+            "inertia": inertia,
             "disturbances": list(kinds),
         }
+        train = None  # the batch is its own training set
     else:
         name = args.scenario or "gaussian_noise"
         kwargs = {"seed": args.seed} if name in ("gaussian_noise", "initial_error") else {}
         scenario = scenarios.get(name, **kwargs)
-        batch = as_batch(plant, scenario)
-        scenario_desc = {"robust": False, "scenario": name, **kwargs}
-    smoothing = None
-    if args.smooth_phi is not None:
-        smoothing = refine.Smoothing(gain="phi", start=args.smooth_phi)
-    if args.robust:
-        seed_kwargs = {}
-    else:
-        seed_kwargs = {"noise_seeds": args.noise_seeds}
-        batch = scenario  # tune expands it over the training seeds
-    validation_seeds = args.validation_seeds
-    if validation_seeds is None and args.single_seed:
-        validation_seeds = 0
-    res = tuning.tune(
-        plant,
+        desc = {"robust": False, "scenario": name, **kwargs}
+        train = args.noise_seeds
+    ctrl = controllers.get(args.controller)
+    problem = Problem(
+        args.plant,
         ctrl,
-        batch,
-        holdout_seeds=args.holdout_seeds,
-        validation_seeds=validation_seeds,
-        finalists=args.finalists,
-        base_gains=None if args.phi is None else tuning.boundary_layer_gains(ctrl, args.phi),
-        per_joint=bool(getattr(args, "per_joint", False)) or None,
-        gradient=args.gradient,
-        optimizer=args.optimizer,
-        parametrization=args.parametrization,
-        smoothing_scale=args.smoothing_scale,
-        **seed_kwargs,
-        key=jax.random.PRNGKey(args.seed),
-        n_particles=args.particles,
-        n_iterations=args.iterations,
-        params=pso.PAPER_PARAMS if args.single_seed else None,  # None: tune's default
-        refine_steps=args.refine_steps,
-        progress=not args.quiet,
-        checkpoint_dir=os.path.join(out, "checkpoints"),
-        checkpoint_every=args.checkpoint_every,
-        resume=args.resume,
-        sharded=args.sharded,
-        aggregate=args.aggregate,
-        alpha=args.alpha,
-        objective=args.objective,
+        scenario,
         config=SimConfig(t_final=args.t_final, dt=args.dt),
-        learning_rate=args.learning_rate,
-        smoothing=smoothing,
+        objective=args.objective,
+        aggregate=as_aggregate(args.aggregate, args.alpha),
+        per_joint=True if args.per_joint else None,
+        base_gains=None if args.phi is None else tuning.boundary_layer_gains(ctrl, args.phi),
     )
-    t_tune = time.perf_counter() - t_start
-    batch = res.problem.batch  # the training batch (a single scenario expanded over its seeds)
-    labels = tuning.describe_batch(plant, batch)
-    scenario_desc["training_scenarios"] = res.n_training
-    scenario_desc["holdout_scenarios"] = res.n_holdout
-    space = res.space
-    names = list(space.names)
-    pso_gains = tuning.to_gains(space, res.pso_result.best_position, res.problem.base_gains)
-    if not np.isfinite(res.cost):
+    problem.evaluator(scenario)  # the config and scenarios against the plant
+    params = pso.PAPER_PARAMS if args.single_seed else None
+    stages = [PSO(args.particles, args.iterations, params, finalists=args.finalists)]
+    if args.refine_steps > 0:
+        smoothing = None
+        if args.smooth_phi is not None:
+            smoothing = refine.Smoothing(gain="phi", start=args.smooth_phi)
+        stages.append(
+            Refine(
+                optimizer=args.optimizer,
+                n_steps=args.refine_steps,
+                gradient=GRADIENTS[args.gradient](scale=args.smoothing_scale),
+                box=args.parametrization,
+                learning_rate=args.learning_rate,
+                smoothing=smoothing,
+            )
+        )
+    validation = args.validation_seeds
+    if validation is None and args.single_seed:
+        validation = 0
+    seeds = Seeds(train=train, validation=validation, holdout=args.holdout_seeds)
+    return problem, tuple(stages), seeds, desc
+
+
+def _run(args, out: str, parts, written: list[str]) -> int:
+    import jax
+
+    from .. import paper
+    from ..optim.result_files import _pm, faces
+    from ..optim.run_control import RunControl
+    from ..optim.tuning import tune
+
+    t_start = time.perf_counter()
+    problem, stages, seeds, scenario_desc = parts
+    run = RunControl(
+        checkpoint_dir=os.path.join(out, "checkpoints"),
+        every=args.checkpoint_every,
+        resume=args.resume,
+        progress=not args.quiet,
+        sharded=args.sharded,
+    )
+    res = tune(problem, stages, seeds, key=jax.random.PRNGKey(args.seed), run=run)
+    if not np.isfinite(res.cost.train):
         n_eval = res.pso_result.n_iterations_run * args.particles
         print(
             f"{PROG}: error: tuning failed: no finite cost in {n_eval} PSO evaluations nor for "
@@ -488,117 +466,28 @@ def _run(args, out: str, written: list[str]) -> int:
             file=sys.stderr,
         )
         return 1
-
-    def path(name):
-        written.append(name)
-        return os.path.join(out, name)
-
-    # Metrics of each gain set on the first scenario (its true plant), Table 3 style.
-    cfg = res.problem.config
-    first_plant = models.with_nominal(jax.tree.map(lambda x: x[0], batch.plant), plant.jbar)
-    first_scen = jax.tree.map(lambda x: x[0], batch.scenario)
-    candidates = {"table1": ctrl.default_gains, "pso": pso_gains}
-    if res.refine_result is not None or res.selected != "pso":
-        candidates["final"] = res.gains
-    hold = res.holdout or {}
-    trajs, table = {}, {}
-    for label, gains in candidates.items():
-        gains = tuning.as_float_gains(gains)  # one compiled rollout for the three
-        traj = rollout.simulate(first_plant, ctrl, gains, first_scen, cfg)
-        trajs[label] = traj
-        table[label] = {
-            "cost": res.problem.cost_of(gains),
-            "cost_x64": res.problem.cost_of_x64(gains),
-            "holdout": hold.get("final" if label == "final" else label, {}).get("cost"),
-            "holdout_se": hold.get("final" if label == "final" else label, {}).get("se"),
-            "mse": float(metrics.mse(traj)),
-            "mae": float(metrics.mae(traj)),
-            "chattering_index": float(metrics.chattering_index(traj)),
-            "diverged": bool(traj.diverged),
-        }
-
-    best = controllers.gains_to_dict(res.gains)
-    provenance.atomic_write_json(  # per-joint gains: a list, one number per joint
-        path("best_gains.json"),
-        {k: [float(e) for e in v] if isinstance(v, list) else float(v) for k, v in best.items()},
-    )
-    hist = res.pso_result.history
-    files.atomic_write_text(path("history.csv"), _history_csv(names, hist))
-    arrays = {
-        "names": np.asarray(names),
-        "best_fitness": np.asarray(hist.best_fitness),
-        "mean_fitness": np.asarray(hist.mean_fitness),
-        "best_position": np.asarray(hist.best_position),
-        "positions": np.asarray(hist.positions),
+    scenario_desc = {
+        **scenario_desc,
+        "training_scenarios": res.n_training,
+        "holdout_scenarios": res.n_holdout,
     }
-    rr = res.refine_result
-    if rr is not None:
-        arrays.update(
-            {f"refine_{f}": np.asarray(getattr(rr.history, f)) for f in rr.history._fields}
-        )
-        files.atomic_write_text(path("refine_history.csv"), _refine_csv(rr.history))
-    files.atomic_savez(path("history.npz"), **arrays)
-    tuning_plots.plot_fitness(hist.best_fitness, hist.mean_fitness, path("fig05_pso_fitness.png"))
-    reference = paper.PAPER_OPTIMUM if ctrl.name == "ndo_nftsm" else None
-    tuning_plots.plot_parameters(
-        names, hist.best_position, path("fig06_pso_parameters.png"), reference=reference
-    )
-    if rr is not None:
-        tuning_plots.plot_refinement(
-            rr.history,
-            rr.true_cost_before,
-            rr.true_cost_after,
-            path("refinement.png"),
-            t=np.asarray(trajs["pso"].t),
-            error_before=np.asarray(trajs["pso"].e[:, 0]),
-            error_after=np.asarray(trajs.get("final", trajs["pso"]).e[:, 0]),
-        )
-    wall = {
-        "total": time.perf_counter() - t_start,
-        "tune": t_tune,
-        "pso_compile": res.pso_result.compile_time_s,
-        "pso_run": res.pso_result.run_time_s,
-        "refine_compile": None if rr is None else rr.compile_time_s,
-        "refine_run": None if rr is None else rr.run_time_s,
-    }
-    summary = _summary(args, res, table, labels, wall, scenario_desc)
-    files.atomic_write_text(path("summary.md"), summary)
-    record = provenance.collect(
-        {
-            "cli": {k: v for k, v in vars(args).items() if k != "func"},
-            "plant": args.plant,
-            "plant_parameters": plant,
+    written += res.save(
+        out,
+        provenance={
+            "cli": {k: v for k, v in vars(args).items() if k not in ("func", "parts")},
             "scenario": scenario_desc,
-            "scenario_labels": labels,
-            "tuning": res.settings,
+            "seeds": {"noise_seed": args.seed},
         },
-        seeds={"pso_key": res.settings["key"], "noise_seed": args.seed},
-        wall_times=wall,
-        results={
-            "best_gains": best,
-            "pso_gains": controllers.gains_to_dict(pso_gains),
-            "cost": res.cost,
-            "cost_pso": res.cost_pso,
-            "cost_default_gains": res.cost_default_gains,
-            "cost_x64": res.cost_x64,
-            "cost_holdout": res.cost_holdout,
-            "cost_holdout_se": res.cost_holdout_se,
-            "holdout": res.holdout,
-            "selected": res.selected,
-            "finalists": list(res.finalists),
-            "on_face": res.on_face,
-            "per_scenario_cost": res.per_scenario_cost,
-            "metrics_first_scenario": table,
-            "refine_message": None if rr is None else rr.message,
-            "files": sorted([*written, "tune_provenance.json"]),
-        },
+        t_start=t_start,
+        reference=paper.PAPER_OPTIMUM if problem.controller.name == "ndo_nftsm" else None,
     )
-    provenance.atomic_write_json(path("tune_provenance.json"), record)
+    c = res.cost
+    x64 = "" if not np.isfinite(c.train_x64) else f"; float64 alone {c.train_x64:.4g}"
     print(
-        f"{ctrl.name}: training cost ({res.n_training} scenario(s)) {res.cost_default_gains:.6g} "
-        f"(Table 1) -> {res.cost_pso:.6g} (PSO)"
-        + ("" if res.selected == "pso" else f" -> {res.cost:.6g} ({res.selected})")
-        + f"; float64 alone {_fmt(res.cost_x64)}"
+        f"{problem.controller.name}: training cost ({res.n_training} scenario(s)) "
+        f"{c.table1:.6g} (Table 1) -> {c.pso:.6g} (PSO)"
+        + ("" if res.selected == "pso" else f" -> {c.train:.6g} ({res.selected})")
+        + x64
     )
     if res.holdout:
         print(
@@ -606,96 +495,6 @@ def _run(args, out: str, written: list[str]) -> int:
             f"{_pm(res.holdout['table1'])} (Table 1) -> {_pm(res.holdout['final'])} (result)"
         )
     if res.on_face:
-        print(f"on a face of the search box: {_faces(res)} (widen the range and tune again)")
+        print(f"on a face of the search box: {faces(res)} (widen the range and tune again)")
     print(f"best gains: {os.path.join(out, 'best_gains.json')}; summary: {out}/summary.md")
     return 0
-
-
-def _fmt(x) -> str:
-    return "diverged" if x is None or not np.isfinite(x) else f"{x:.4g}"
-
-
-def _pm(entry) -> str:
-    """`cost ± se` of a held-out entry (`{"cost", "se"}`), or "-" when absent."""
-    if not entry or entry.get("cost") is None:
-        return "-"
-    se = entry.get("se")
-    return _fmt(entry["cost"]) + ("" if se is None or not np.isfinite(se) else f" ± {se:.2g}")
-
-
-def _faces(res) -> str:
-    parts = []
-    for n, side in res.on_face.items():
-        i = res.space.names.index(n)
-        bound = res.space.lower[i] if side == "lower" else res.space.upper[i]
-        parts.append(f"{n} at its {side} bound {bound:g}")
-    return ", ".join(parts)
-
-
-def _summary(args, res, table, labels, wall, scenario_desc) -> str:
-    rr = res.refine_result
-    lines = [
-        f"# Tuning {res.settings['controller']} on {args.plant}",
-        "",
-        f"Scenario: {scenario_desc}; {len(labels)} scenario(s), aggregate "
-        f"`{res.settings['aggregate']}`; objective `{res.settings['objective']}` over "
-        f"{res.settings['t_final']:g} s at dt = {res.settings['dt']:g} s. PSO {args.particles} "
-        f"particles x {args.iterations} iterations (seed {args.seed}), then "
-        f"{args.refine_steps} gradient steps. Training: {res.n_training} scenario(s); held out: "
-        f"{res.n_holdout} scenario(s) on noise seeds never used in tuning (a separate key "
-        f"stream). Result: {res.selected}.",
-        "",
-        "| gains | training cost | training cost, float64 alone | held-out cost ± SE | "
-        "MSE (rad^2) | MAE (rad) | chattering (N m) |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for label, row in table.items():
-        held = {"cost": row["holdout"], "se": row["holdout_se"]}
-        lines.append(
-            f"| {label} | {_fmt(row['cost'])} | {_fmt(row['cost_x64'])} | {_pm(held)} | "
-            f"{_fmt(row['mse'])} | {_fmt(row['mae'])} | {_fmt(row['chattering_index'])} |"
-        )
-    if res.on_face:
-        lines += [
-            "",
-            f"On a face of the search box: {_faces(res)}; widen the range and tune again.",
-        ]
-    lines += ["", "MSE, MAE and chattering on the first scenario: " + labels[0] + ".", ""]
-    names = list(res.space.names)
-    pso_x = np.asarray(res.pso_result.best_position, dtype=float)
-    from ..optim.space import from_gains
-
-    final_x = np.asarray(from_gains(res.space, res.gains), dtype=float)
-    lines += ["| gain | range | PSO | final |", "|---|---|---|---|"]
-    for i, n in enumerate(names):
-        lo, hi = res.space.lower[i], res.space.upper[i]
-        final = float(final_x[i])
-        scale = " (log)" if res.space.log[i] else ""
-        lines.append(f"| {n} | [{lo:g}, {hi:g}]{scale} | {pso_x[i]:.6g} | {final:.6g} |")
-    lines += ["", "Refinement: " + ("not run (--refine-steps 0)" if rr is None else rr.message)]
-    if rr is not None:
-        lines += [
-            "",
-            f"Refinement gradient: {rr.gradient} ({rr.gradient_reason}); parametrization "
-            f"{rr.parametrization}; optimizer {rr.optimizer}; steps accepted on the "
-            f"{rr.criterion} batch.",
-        ]
-    if res.finalists:
-        lines += [
-            "",
-            "Finalists (training cost evaluated alone in float64): "
-            + ", ".join(f"{c['label']} {_fmt(c['cost_x64'])}" for c in res.finalists)
-            + ".",
-        ]
-    lines += [
-        "",
-        f"Wall times (s): PSO compile {wall['pso_compile']:.3g}, run {wall['pso_run']:.3g}"
-        + (
-            ""
-            if rr is None
-            else f"; refinement compile {wall['refine_compile']:.3g}, run {wall['refine_run']:.3g}"
-        )
-        + f"; total {wall['total']:.3g}.",
-        "",
-    ]
-    return "\n".join(lines)

@@ -22,7 +22,7 @@ from typing import TextIO
 
 from . import files
 
-__all__ = ["Progress", "format_duration"]
+__all__ = ["Progress", "format_duration", "in_jupyter", "phase"]
 
 
 def format_duration(seconds: float) -> str:
@@ -35,13 +35,23 @@ def format_duration(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
-def _in_jupyter() -> bool:
-    # A Jupyter kernel's streams are not TTYs, but the front end honours "\r".
+def in_jupyter() -> bool:
+    """Whether this runs in a Jupyter kernel (whose streams are not TTYs, but whose front end
+    honours "\\r", so a status line can be rewritten in place)."""
     ipython = sys.modules.get("IPython")
     if ipython is None:
         return False
     shell = ipython.get_ipython()
     return shell is not None and type(shell).__name__ == "ZMQInteractiveShell"
+
+
+def phase(text: str, stream: TextIO | None = None) -> None:
+    """Writes one phase line (e.g. ``tune: compiling PSO``) and flushes; only process 0 writes."""
+    if not files.is_writer():
+        return
+    stream = sys.stderr if stream is None else stream
+    stream.write(text + "\n")
+    stream.flush()
 
 
 class _Discard:
@@ -84,7 +94,7 @@ class Progress:
         self.start = int(start)
         if in_place is None:
             isatty = getattr(self.stream, "isatty", None)
-            in_place = bool(isatty and isatty()) or _in_jupyter()
+            in_place = bool(isatty and isatty()) or in_jupyter()
         self.in_place = in_place
         self._t0 = time.perf_counter()
         self._width = 0

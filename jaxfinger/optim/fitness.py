@@ -1,8 +1,8 @@
 """The tuning objective: a pure fitness of one position and the data it is evaluated on.
 
-    problem = tuning.make_objective(plant, ctrl, batch, space, aggregate="cvar")
-    problem.fitness(x, problem.data)          # x: (dim,) tuned gains -> () aggregate cost
-    pso.minimize(problem.fitness, lower, upper, key=key, data=(problem.data,))
+    evaluator = tuning.make_objective(plant, ctrl, batch, space, aggregate="cvar")
+    evaluator.fitness(x, evaluator.data)      # x: (dim,) tuned gains -> () aggregate cost
+    pso.minimize(evaluator.fitness, lower, upper, key=key, data=(evaluator.data,))
 
 `Fitness` is static (hashable, compared by value: controller, search space, resolved
 `SimConfig`, `Objective`, aggregate): one compiled program serves every plant, batch and base
@@ -33,7 +33,7 @@ from ..sim.rollout import config_of
 from .robust import AGGREGATES, aggregate_costs, cvar_weights
 from .space import SearchSpace, as_float_gains, search_space, to_gains
 
-__all__ = ["Fitness", "Problem", "TuningData", "make_objective"]
+__all__ = ["Fitness", "Evaluator", "TuningData", "make_objective"]
 
 
 class TuningData(NamedTuple):
@@ -107,8 +107,8 @@ def _to_float64(v):
     return v.astype(jnp.float64) if jnp.issubdtype(v.dtype, jnp.floating) else v
 
 
-class Problem(NamedTuple):
-    """A tuning problem: the static fitness, its data, and the nominal plant."""
+class Evaluator(NamedTuple):
+    """A fitness bound to its data: the costs of concrete gains on one batch, and the plant."""
 
     fitness: Fitness
     data: TuningData
@@ -178,7 +178,7 @@ def make_objective(
     base_gains=None,
     checkpoint: bool = True,
     **settings,
-) -> Problem:
+) -> Evaluator:
     """The tuning problem of a controller on a plant and a batch of scenarios.
 
     `problem.fitness(x, problem.data) = aggregate_b cost(to_gains(space, x, base_gains),
@@ -198,7 +198,7 @@ def make_objective(
       checkpoint: `jax.checkpoint` the scan body (bounded reverse-mode memory).
 
     Returns:
-      A `Problem` (fitness, data, nominal plant).
+      A `Evaluator` (fitness, data, nominal plant).
     """
     from .. import controllers as controllers_lib
 
@@ -218,7 +218,7 @@ def make_objective(
     batch = batch._replace(plant=models.with_nominal(batch.plant, jbar))
     cfg = _resolve_for_batch(plant, batch, config_of(config, settings))
     fitness = Fitness(controller, space, cfg, objective, aggregate, float(alpha), bool(checkpoint))
-    return Problem(fitness, TuningData(base_gains, batch), plant)
+    return Evaluator(fitness, TuningData(base_gains, batch), plant)
 
 
 def _resolve_for_batch(plant: Plant, batch: ScenarioBatch, config: SimConfig) -> SimConfig:

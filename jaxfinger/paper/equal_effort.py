@@ -32,7 +32,11 @@ from ..controllers.base import gains_to_dict
 from ..dynamics.plants import Plant
 from ..optim import holdout as holdout_lib
 from ..optim import pso as pso_lib
+from ..optim.problem import Problem
+from ..optim.run_control import RunControl
+from ..optim.seeds import Seeds
 from ..optim.space import SearchSpace, search_space
+from ..optim.stages import PSO
 from ..optim.tuning import tune_all
 from ..sim import rollout
 from ..sim.batch import batch_size, index
@@ -249,22 +253,18 @@ def equal_effort(
     train, hold, hold_scens = heldout_scenarios(plant, es)
     names = tuple(spec.name for spec in PAPER_SPECS)
     pinned = spaces()
+    scenario = GAUSSIAN.build(plant, seed=es.seed)
+    problems = {
+        n: Problem(plant, n, scenario, config=cfg, objective="paper", space=pinned[n])
+        for n in names
+    }
     results = tune_all(
-        plant,
-        names,
-        GAUSSIAN.build(plant, seed=es.seed),
+        problems,
+        (PSO(es.n_particles, es.n_iterations, PSO_PARAMS, PSO_BOUNDS, finalists=es.finalists),),
+        # held out: evaluated below on full trajectories (Table 3's metrics)
+        Seeds(train=es.noise_seeds, holdout=0),
         key=jax.random.PRNGKey(es.seed),
-        spaces={n: pinned[n] for n in names},
-        config=cfg,
-        objective="paper",
-        n_particles=es.n_particles,
-        n_iterations=es.n_iterations,
-        params=PSO_PARAMS,
-        bounds=PSO_BOUNDS,
-        noise_seeds=es.noise_seeds,
-        holdout_seeds=0,  # evaluated below on full trajectories (Table 3's metrics)
-        finalists=es.finalists,
-        refine_steps=0,
+        run=RunControl(progress=None if log is not None else False),
     )
     wall["tune_all"] = time.perf_counter() - t0
     if log is not None:
@@ -298,7 +298,7 @@ def equal_effort(
             "pso_rollouts": float(es.n_particles * n_it * int(r.n_training)),
             "n_finalists": len(r.finalists),
             "selected": r.selected,
-            "training_cost": float(r.cost),
+            "training_cost": float(r.cost.train),
             "training_cost_x64": float(r.cost_x64),
             "table1_training_cost": float(r.cost_default_gains),
         }

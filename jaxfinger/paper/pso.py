@@ -20,10 +20,15 @@ from .. import controllers as controllers_lib
 from ..dynamics import plants as plants_lib
 from ..dynamics.plants import Plant
 from ..io import provenance
+from ..optim.problem import Problem
 from ..optim.pso import PAPER_PARAMS
+from ..optim.run_control import RunControl
+from ..optim.seeds import Seeds
 from ..optim.space import as_float_gains, to_gains
+from ..optim.stages import PSO, Autodiff, Refine
 from ..optim.tuning import search_space, tune
 from ..sim import rollout, scenarios
+from ..sim.config import SimConfig
 from .specs import PAPER_OPTIMUM, Settings
 
 
@@ -81,33 +86,38 @@ def pso_experiment(
     ctrl = controllers_lib.get("ndo_nftsm")
     scen = scenarios.gaussian_noise(seed=seed)
     smoothing = refine_lib.Smoothing(gain="phi", start=0.01, fraction=0.7)
-    res = tune(
+    problem = Problem(
         plant,
         ctrl,
         scen,
-        key=jax.random.PRNGKey(seed),
-        n_particles=cfg.n_particles,
-        n_iterations=cfg.n_iterations,
-        params=PAPER_PARAMS,  # the paper's c1, c2, inertia (not the general-purpose default)
-        # The box the reproduction was made in (not the controller's default, widened in
-        # issue 14): beta [1e-3, 1], k1 [1, 100], K [5, 500], log10.
+        config=SimConfig(t_final=cfg.t_final),
+        # The box the reproduction was made in (not the controller's default, widened
+        # later): beta [1e-3, 1], k1 [1, 100], K [5, 500], log10.
         space=search_space(
             ctrl, bounds={"beta": (1e-3, 1.0), "k1": (1.0, 100.0), "K": (5.0, 500.0)}
         ),
-        refine_steps=steps,
-        smoothing=smoothing,
-        t_final=cfg.t_final,
-        progress=progress,
-        start_candidate=False,  # the paper's PSO: a uniformly random initial swarm
-        # The paper's single-seed tuning, exactly as before `tune` became robust by default:
-        # one noise seed, PSO's own best, no held-out or validation seeds.
-        noise_seeds=1,
-        holdout_seeds=0,
-        validation_seeds=0,
-        finalists=0,
-        gradient="autodiff",
-        parametrization="logit",
-        learning_rate=1e-2,
+    )
+    # The paper's PSO: its c1, c2 and inertia, a uniformly random initial swarm, PSO's own best.
+    stages = [
+        PSO(cfg.n_particles, cfg.n_iterations, PAPER_PARAMS, start_candidate=False, finalists=0)
+    ]
+    if steps > 0:
+        stages.append(
+            Refine(
+                n_steps=steps,
+                gradient=Autodiff(),
+                box="logit",
+                learning_rate=1e-2,
+                smoothing=smoothing,
+            )
+        )
+    # The paper's single-seed tuning: one noise seed, no held-out or validation seeds.
+    res = tune(
+        problem,
+        tuple(stages),
+        Seeds(train=1, validation=0, holdout=0),
+        key=jax.random.PRNGKey(seed),
+        run=RunControl(progress=progress),
     )
     hist = res.pso_result.history
     names = list(res.space.names)
@@ -146,7 +156,7 @@ def pso_experiment(
         "paper_optimum": dict(PAPER_OPTIMUM),
         "cost_table1": res.cost_default_gains,
         "cost_tuned": res.cost_pso,
-        "cost_refined": res.cost,
+        "cost_refined": res.cost.train,
         "metrics": table,
         "compile_time_s": res.pso_result.compile_time_s,
         "run_time_s": res.pso_result.run_time_s,
