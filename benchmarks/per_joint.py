@@ -205,7 +205,7 @@ def main(argv=None) -> int:
                 "holdout": a.cost_holdout,
                 "holdout_se": a.cost_holdout_se,
                 "holdout_before_refine": a.holdout["finalist"]["cost"],
-                "train": a.cost,
+                "train": a.cost.train,
                 "wall_s": ta,
                 "selected": a.selected,
                 "gradient": a.refine_result.gradient,
@@ -216,7 +216,7 @@ def main(argv=None) -> int:
             "alone": {
                 "holdout": b.cost_holdout,
                 "holdout_se": b.cost_holdout_se,
-                "train": b.cost,
+                "train": b.cost.train,
                 "wall_s": tb,
                 "selected": b.selected,
                 "iterations": iters_key,

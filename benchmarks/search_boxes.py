@@ -59,7 +59,7 @@ def main(argv=None) -> int:
                 out[f"{name}/{which}/{seed}"] = row = {
                     "box": {n: [lo, hi] for n, lo, hi in zip(*space[:3], strict=True)},
                     "x": x,
-                    "train": float(res.cost),
+                    "train": float(res.cost.train),
                     "holdout": float(res.cost_holdout),
                     "holdout_se": float(res.cost_holdout_se),
                     "on_face": res.on_face,

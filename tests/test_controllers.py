@@ -519,11 +519,11 @@ def test_a_user_defined_controller_runs_through_simulate_make_cost_and_tune():
         n_iterations=2,
         t_final=0.5,
     )
-    assert res.cost <= res.cost_pso and np.isfinite(res.cost)
+    assert res.cost.train <= res.cost_pso and np.isfinite(res.cost.train)
     # Tuned on 8 noise seeds by default: its cost is their mean; seed 0 is `scen` itself.
     assert res.n_training == 8
     assert float(res.per_scenario_cost[0]) == pytest.approx(float(cost(res.gains)), rel=1e-9)
-    assert res.cost == pytest.approx(float(np.mean(res.per_scenario_cost)), rel=1e-9)
+    assert res.cost.train == pytest.approx(float(np.mean(res.per_scenario_cost)), rel=1e-9)
 
 
 def test_controller_bounds_and_search_space_must_name_its_gains():

@@ -11,6 +11,7 @@ import csv
 import io
 import math
 
+import jax
 import numpy as np
 import pytest
 
@@ -137,20 +138,17 @@ def test_settings_validation_and_quick_budget():
         TINY._replace(t_final=math.nan).check()
 
 
-def test_tune_all_refuses_per_controller_arguments():
+def test_tune_all_refuses_what_is_not_a_mapping_of_problems():
     plant, scen = jf.plants.finger(), jf.scenarios.gaussian_noise(seed=0)
-    key = np.zeros(2, np.uint32)
-    for kwargs, match in (
-        ({"space": None}, "per controller"),
-        ({"base_gains": None}, "per controller"),
-        ({"spaces": {"ndo_pid": None}}, "not tuned"),
-    ):
-        with pytest.raises(ValueError, match=match):
-            tuning.tune_all(plant, ["ndo_nftsm"], scen, key=key, **kwargs)
-    with pytest.raises(ValueError, match="distinct"):
-        tuning.tune_all(plant, ["ndo_pid", "ndo_pid"], scen, key=key)
-    with pytest.raises(ValueError):
-        tuning.tune_all(plant, ["no_such_controller"], scen, key=key)
+    key = jax.random.PRNGKey(0)
+    with pytest.raises(TypeError, match="mapping"):
+        tuning.tune_all([jf.Problem(plant, "ndo_nftsm", scen)], key=key)
+    with pytest.raises(TypeError, match="mapping"):
+        tuning.tune_all({}, key=key)
+    with pytest.raises(TypeError, match=r"problems\['ndo_pid'\] must be a jf.Problem"):
+        tuning.tune_all({"ndo_pid": "ndo_pid"}, key=key)
+    with pytest.raises(ValueError, match="unknown controller"):
+        jf.Problem(plant, "no_such_controller", scen)
 
 
 def test_cli_options_reach_reproduce(tmp_path, monkeypatch):

@@ -137,7 +137,7 @@ def test_tune_is_robust_by_default_and_reports_held_out_costs(plant, robust_defa
     # Held-out: an independent recomputation on the held-out stream, never the training keys.
     scen = jf.scenarios.gaussian_noise(seed=0)
     held = holdout.stream_batch(plant, scen, tuning.DEFAULT_HOLDOUT_SEEDS, "holdout")
-    assert not holdout.noise_keys(held) & holdout.noise_keys(res.problem.batch)
+    assert not holdout.noise_keys(held) & holdout.noise_keys(res.training.batch)
     problem = tuning.make_objective(plant, NFTSM, held, res.space, t_final=T)
     costs = problem.evaluate(res.gains)
     assert res.cost_holdout == pytest.approx(float(np.mean(costs)), rel=1e-10)
@@ -147,7 +147,7 @@ def test_tune_is_robust_by_default_and_reports_held_out_costs(plant, robust_defa
     labels = [c["label"] for c in res.finalists]
     assert labels[0] == "pso" and labels[-1] == "start" and res.selected in labels
     assert res.cost_x64 == min(c["cost_x64"] for c in res.finalists)
-    assert res.cost_x64 == pytest.approx(res.cost, rel=1e-12)
+    assert res.cost_x64 == pytest.approx(res.cost.train, rel=1e-12)
     # Reproducible from its key.
     np.testing.assert_array_equal(
         tuning.from_gains(res.space, res.gains), tuning.from_gains(again.space, again.gains)
@@ -228,4 +228,4 @@ def test_a_deterministic_scenario_is_one_rollout_in_every_set(plant):
         t_final=T,
     )
     assert res.n_training == 1 and res.n_holdout == 1
-    assert res.cost_holdout == pytest.approx(res.cost, rel=1e-12)  # no noise: the same rollout
+    assert res.cost_holdout == pytest.approx(res.cost.train, rel=1e-12)  # no noise: the same rollout

@@ -96,7 +96,7 @@ def test_tune_on_the_tendon_plant_is_never_worse_than_its_start(tp):
         tp, CTRL, SCEN, key=jax.random.PRNGKey(3), n_particles=6, n_iterations=2,
         t_final=0.3, noise_seeds=2, holdout_seeds=2,
     )  # fmt: skip
-    assert res.cost <= res.cost_start + 1e-12
+    assert res.cost.train <= res.cost_start + 1e-12
     assert np.isfinite(res.cost_holdout) and res.n_holdout == 2
     assert models.is_tendon(res.problem.plant)
 

@@ -121,7 +121,7 @@ def test_resume_with_the_same_settings_is_the_uninterrupted_run(finished_run, tm
         res.pso_result.history.positions, ref.pso_result.history.positions
     )
     np.testing.assert_array_equal(res.refine_result.x, ref.refine_result.x)
-    assert res.cost == ref.cost and res.fingerprint == ref.fingerprint
+    assert res.cost.train == ref.cost.train and res.fingerprint == ref.fingerprint
     meta = checkpoint.load_metadata(tmp_path / "pso.npz")
     assert set(meta["fingerprint"]) >= {"plant", "batch", "objective", "config", "controller"}
     assert set(meta["fingerprint"]) >= {"space", "base_gains", "pso", "version"}
@@ -447,7 +447,7 @@ def test_tune_never_returns_worse_than_the_start():
     res = tuning.tune(
         plant, NFTSM, scen, key=jax.random.PRNGKey(0), n_particles=2, n_iterations=1, t_final=T
     )
-    assert res.cost <= res.cost_start
+    assert res.cost.train <= res.cost_start
     assert res.cost_start == pytest.approx(res.cost_default_gains)
     np.testing.assert_allclose(
         res.pso_result.history.positions[0, 0],

@@ -226,10 +226,10 @@ def tuned(plant, scen):
 def test_tune_beats_the_table1_gains_and_reports_true_costs(plant, scen, tuned):
     res = tuned
     assert res.cost_pso < res.cost_default_gains
-    assert res.cost <= res.cost_pso  # refinement never makes it worse
+    assert res.cost.train <= res.cost_pso  # refinement never makes it worse
     independent = jf.make_cost(plant, NFTSM, scen, t_final=T)
     np.testing.assert_allclose(res.cost_default_gains, float(independent(NFTSM.default_gains)))
-    np.testing.assert_allclose(res.cost, float(independent(res.gains)), rtol=1e-10)
+    np.testing.assert_allclose(res.cost.train, float(independent(res.gains)), rtol=1e-10)
     pso_gains = tuning.to_gains(res.space, res.pso_result.best_position, NFTSM.default_gains)
     np.testing.assert_allclose(res.cost_pso, float(independent(pso_gains)), rtol=1e-10)
     np.testing.assert_allclose(res.refine_result.true_cost_before, res.cost_pso, rtol=1e-10)
@@ -237,7 +237,7 @@ def test_tune_beats_the_table1_gains_and_reports_true_costs(plant, scen, tuned):
     assert np.all(np.diff(best) <= 0)  # the global best never gets worse
     x = tuning.from_gains(res.space, res.gains)
     assert np.all(x >= np.asarray(res.space.lower)) and np.all(x <= np.asarray(res.space.upper))
-    np.testing.assert_allclose(res.per_scenario_cost, [res.cost], rtol=1e-10)
+    np.testing.assert_allclose(res.per_scenario_cost, [res.cost.train], rtol=1e-10)
     json.dumps(provenance.to_jsonable(res.settings))  # provenance is JSON-ready
 
 
@@ -277,7 +277,7 @@ def test_resume_equals_uninterrupted(plant, scen, tuned, tmp_path):
     np.testing.assert_array_equal(res.refine_result.x, tuned.refine_result.x)
     for a, b in zip(res.refine_result.history, tuned.refine_result.history, strict=True):
         np.testing.assert_array_equal(a, b)
-    assert res.cost == tuned.cost
+    assert res.cost.train == tuned.cost.train
 
 
 def test_tune_rejects_bad_arguments(plant, scen):
@@ -307,7 +307,7 @@ SHARDED_SCRIPT = textwrap.dedent(
             "best": res.pso_result.best_position.tolist(),
             "history": res.pso_result.history.best_fitness.tolist(),
             "positions": res.pso_result.history.positions.tolist(),
-            "cost": res.cost,
+            "cost": res.cost.train,
         }
     print("RESULT" + json.dumps(out))
     """

@@ -184,7 +184,7 @@ def test_tiny_per_joint_tune_on_finger3_returns_per_joint_gains():
     assert res.gains.kp.shape == res.gains.kd.shape == res.gains.K.shape == (3,)
     assert np.asarray(res.pso_result.best_position).shape == (9,)
     # The start (Table 1, broadcast) is particle 0: never worse than it.
-    assert np.isfinite(res.cost) and res.cost <= res.cost_start * (1 + 1e-12)
+    assert np.isfinite(res.cost.train) and res.cost.train <= res.cost_start * (1 + 1e-12)
     x = np.asarray(tuning.from_gains(res.space, res.gains))
     assert np.all(x >= np.asarray(res.space.lower)) and np.all(x <= np.asarray(res.space.upper))
     assert set(res.on_face) <= set(res.space.names)

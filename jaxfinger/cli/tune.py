@@ -122,11 +122,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "float64 to choose the result; 0: PSO's own best (default 4)",
     )
     p.add_argument(
-        "--inertia", default="0.8,1.0,1.2", help="robust: inertia scales (default 0.8,1.0,1.2)"
+        "--inertia", default=None, help="robust: inertia scales (default 0.8,1.0,1.2)"
     )
     p.add_argument(
         "--disturbances",
-        default="noise",
+        default=None,
         help="robust: kinds among noise,step,sine (default noise)",
     )
     p.add_argument(
@@ -248,6 +248,16 @@ def _validate(args) -> None:
         raise CLIError("--scenario and --robust are mutually exclusive")
     if args.scenario is not None and args.scenario not in scenarios.PRESETS:
         raise CLIError(f"unknown scenario {args.scenario!r}; valid: {sorted(scenarios.PRESETS)}")
+    if not args.robust and (args.inertia is not None or args.disturbances is not None):
+        given = "--inertia" if args.inertia is not None else "--disturbances"
+        raise CLIError(f"{given} shapes the --robust batch; add --robust (or leave it out)")
+    args.inertia = "0.8,1.0,1.2" if args.inertia is None else args.inertia
+    args.disturbances = "noise" if args.disturbances is None else args.disturbances
+    if args.single_seed and args.validation_seeds not in (None, 0):
+        raise CLIError(
+            f"--single-seed (no validation stream) and --validation-seeds "
+            f"{args.validation_seeds} exclude each other"
+        )
     if args.single_seed and args.noise_seeds not in (None, 1):
         raise CLIError(f"--single-seed and --noise-seeds {args.noise_seeds} exclude each other")
     if args.noise_seeds is None:
@@ -453,7 +463,7 @@ def _run(args, out: str, parts, written: list[str]) -> int:
         checkpoint_dir=os.path.join(out, "checkpoints"),
         every=args.checkpoint_every,
         resume=args.resume,
-        progress=not args.quiet,
+        progress=False if args.quiet else None,  # None: on a terminal, not in pipes
         sharded=args.sharded,
     )
     res = tune(problem, stages, seeds, key=jax.random.PRNGKey(args.seed), run=run)

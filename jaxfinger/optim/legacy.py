@@ -94,6 +94,7 @@ def tune_keywords(
                 box=parametrization,
                 learning_rate=learning_rate,
                 smoothing=smoothing,
+                when="always",  # the 0.1 series refined whenever asked
             )
         )
     seeds = Seeds(train=noise_seeds, validation=validation_seeds, holdout=holdout_seeds)

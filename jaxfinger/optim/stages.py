@@ -74,8 +74,9 @@ class StageContext(NamedTuple):
     validation: Evaluator | None  # bound to the validation batch (None: judge on training)
     key: jax.Array  # tune's key
     run: Any  # the jf.RunControl
-    evaluate: Callable  # (n, dim) positions -> (n,) training costs, sharded over devices
+    swarm: Callable  # swarm(xs, data): (n, dim) positions -> (n,) costs, split over devices
     fingerprint: Callable[[str], dict]  # the checkpoint fingerprint of a stage (by name)
+    reports: dict  # {name: StageReport} of the stages run so far (filled in by `jf.tune`)
 
     @property
     def space(self):
@@ -84,6 +85,10 @@ class StageContext(NamedTuple):
     @property
     def fitness(self):
         return self.training.fitness
+
+    def evaluate(self, xs) -> jax.Array:
+        """(n,) training costs of positions `xs` (n, dim), in one compiled program."""
+        return self.swarm(jnp.asarray(xs), self.training.data)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -202,7 +207,7 @@ class PSO:
             checkpoint_path=path,
             checkpoint_every=run.every if path is not None else None,
             resume=run.resume,
-            evaluate=ctx.evaluate,
+            evaluate=ctx.swarm,
             callback=callback,
             x0=self.x_start(space, start),
             fingerprint=ctx.fingerprint(self.name),
@@ -347,6 +352,9 @@ class Refine:
         an optax optimizer.
       smoothing: an optional `jf.refine.Smoothing` schedule of one untuned gain (e.g. anneal
         the boundary layer `phi`).
+      when: "auto" (default): skip, saying why, when a PSO stage ran before and its finalists
+        already agree within the validation noise floor (`converged`: refinement cannot show
+        an improvement there; docs/tuning.md "When refinement pays"); "always": refine.
     """
 
     optimizer: Any = "adam"
@@ -355,6 +363,7 @@ class Refine:
     box: str = "box"
     learning_rate: float | None = None
     smoothing: Any = None
+    when: str = "auto"
     name = "refine"
 
     def __post_init__(self):
@@ -372,6 +381,8 @@ class Refine:
                 "Refine: gradient must be jf.Auto(), jf.Autodiff() or jf.Smoothed(scale, n_pairs)"
             )
         _positive_int("Refine", "n_steps", self.n_steps)
+        if self.when not in ("auto", "always"):
+            raise ValueError(f"Refine: when must be 'auto' or 'always', got {self.when!r}")
         if self.box not in refine_lib.PARAMETRIZATIONS:
             raise ValueError(
                 f"Refine: box must be one of {list(refine_lib.PARAMETRIZATIONS)}, got {self.box!r}"
@@ -409,12 +420,23 @@ class Refine:
             "parametrization": self.box,
             "smoothing_scale": self.gradient.scale,
             "n_pairs": self.gradient.n_pairs,
+            **({} if self.when == "always" else {"when": self.when}),
         }
 
     def run(self, ctx: StageContext, start) -> StageReport:
         from . import refine as refine_lib
 
         run, g = ctx.run, self.gradient
+        if self.when == "auto":
+            skip, facts = converged(ctx, start)
+            if skip:
+                return StageReport(
+                    name=self.name,
+                    gains=start,
+                    accepted=False,
+                    message=facts["message"],
+                    details={"skipped": True, **facts},
+                )
         callback = None if run.callback is None else (lambda k, info: run.callback("refine", k))
         judge = ctx.training if ctx.validation is None else ctx.validation
         path = run.checkpoint_path("refine")
@@ -459,6 +481,48 @@ class Refine:
                 "optimizer": res.optimizer,
             },
         )
+
+
+def converged(ctx: StageContext, start) -> tuple[bool, dict]:
+    """Whether the PSO finalists before this stage agree within the judging noise floor.
+
+    The best and the worst finite PSO finalist (the start excluded) are evaluated on the
+    validation batch (the training batch without one); when their paired difference is below
+    `jf.optim.holdout.improvement_floor` (z = 2), the swarm's best points are one plateau within
+    the noise, and refinement has nothing it can show. Without a PSO stage: False.
+
+    Returns:
+      `(converged, facts)`; `facts` has `message`, `spread`, `floor`, `n_finalists`.
+    """
+    pso_report = next((r for r in ctx.reports.values() if r.name == "pso"), None)
+    finalists = () if pso_report is None else pso_report.details.get("finalists", ())
+    points = [c for c in finalists if c["label"] != "start" and np.isfinite(c["cost_x64"])]
+    if len(points) < 2:
+        return False, {"message": "", "n_finalists": len(points)}
+    points = sorted(points, key=lambda c: c["cost_x64"])
+    best, worst = (to_gains(ctx.space, jnp.asarray(c["x"]), start) for c in (points[0], points[-1]))
+    judge = ctx.training if ctx.validation is None else ctx.validation
+    b, w = judge.evaluate(best), judge.evaluate(worst)
+    f = judge.fitness
+    from .robust import aggregate_costs
+
+    spread = float(
+        aggregate_costs(w, f.aggregate, f.alpha) - aggregate_costs(b, f.aggregate, f.alpha)
+    )
+    floor = _paired_floor(judge, worst, best)
+    batch = "validation" if ctx.validation is not None else "training"
+    agree = spread <= floor
+    message = (
+        f"skipped: PSO's {len(points)} finalists agree within the {batch} noise floor (spread "
+        f"{spread:.3g} <= floor {floor:.3g}): PSO has converged for this problem, and "
+        "refinement could not show an improvement (Refine(when='always') refines anyway)"
+    )
+    return agree, {
+        "message": message if agree else "",
+        "spread": spread,
+        "floor": floor,
+        "n_finalists": len(points),
+    }
 
 
 def _optimizer_id(optimizer, dim: int) -> Any:

@@ -271,12 +271,13 @@ def tune(
         validation=validation,
         key=key,
         run=run,
-        evaluate=_sharded_swarm(training.fitness, n_devices),
+        swarm=_sharded_swarm(training.fitness, n_devices),
         fingerprint=lambda name: run_fingerprint(
             training, {n: settings[n] for n in names[: names.index(name) + 1]}
         ),
+        reports={},
     )
-    reports: dict[str, StageReport] = {}
+    reports: dict[str, StageReport] = ctx.reports
     gains = problem.base_gains
     for stage in stages:
         if isinstance(stage, Refine):

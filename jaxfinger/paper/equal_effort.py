@@ -354,7 +354,7 @@ def equal_effort(
         "training_keys": _keys(train),
         # The batch each tune call actually trained on (the same keys for all: equal effort).
         "training_keys_by_controller": {
-            spec.label: _keys(results[spec.name].problem.batch) for spec in PAPER_SPECS
+            spec.label: _keys(results[spec.name].training.batch) for spec in PAPER_SPECS
         },
         "heldout_keys": _keys(hold),
         "gains": {spec.label: gains_to_dict(results[spec.name].gains) for spec in PAPER_SPECS},

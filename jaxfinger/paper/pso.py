@@ -109,6 +109,7 @@ def pso_experiment(
                 box="logit",
                 learning_rate=1e-2,
                 smoothing=smoothing,
+                when="always",
             )
         )
     # The paper's single-seed tuning: one noise seed, no held-out or validation seeds.

@@ -264,8 +264,11 @@ def check(scen: Scenario, dt: float) -> Scenario:
             raise ValueError(f"scenario.{name} must be > {lower}, got {np.asarray(value)}")
     hold = scen.disturbance.noise_hold
     if not isinstance(hold, jax.core.Tracer):
-        ratio = np.asarray(hold) / dt
-        if np.any(ratio < 1 - 1e-9) or np.any(np.abs(ratio - np.round(ratio)) > 1e-6):
+        # Whole periods, as the rollout counts them (`round(hold / dt)`), to a relative 1e-6:
+        # a float32 hold (0.1 -> 0.10000000149) still holds 1000 periods of dt = 1e-4 s.
+        hold64 = np.asarray(hold, dtype=np.float64)
+        periods = np.round(hold64 / dt)
+        if np.any(periods < 1) or np.any(np.abs(hold64 - periods * dt) > 1e-6 * hold64):
             raise ValueError(
                 f"scenario.disturbance.noise_hold={np.asarray(hold)} s must be a whole multiple "
                 f"(>= 1) of the control period dt={dt} s"
