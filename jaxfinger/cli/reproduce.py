@@ -1,6 +1,6 @@
 """`jaxfinger reproduce`: the paper's figures, tables and claims into one folder.
 
-jaxfinger reproduce --out results/ [--quick] [--plant finger] [--seed 0] [--seeds 10]
+`jaxfinger reproduce --out results/ [--quick] [--plant finger] [--seed 0] [--seeds 10]`
 """
 
 from __future__ import annotations

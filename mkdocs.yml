@@ -1,0 +1,88 @@
+site_name: jaxfinger
+site_description: Differentiable simulation, disturbance-observer sliding-mode control and swarm tuning of tendon-driven robot fingers, in JAX.
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - md_in_html
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.details
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      execute: false
+      include_source: true
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          options:
+            docstring_style: google
+            docstring_options:
+              # `Args:` entries carry shapes and units in prose, not types; several
+              # entries document two parameters at once (`f_min, f_max: ...`)
+              warn_missing_types: false
+              warn_unknown_params: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_source: false
+            members_order: source
+            heading_level: 2
+            filters: ["!^_"]
+            show_submodules: false
+            show_if_no_docstring: true
+            merge_init_into_class: true
+            separate_signature: true
+            show_signature_annotations: false
+
+exclude_docs: |
+  render_readme.py
+  *.py
+
+nav:
+  - Home: index.md
+  - Guides:
+      - The model and its defaults: model.md
+      - Corrections to the paper: paper_corrections.md
+      - Controllers and your own: controllers.md
+      - Tuning: tuning.md
+      - Sweeps and sensitivities: sweeps.md
+      - The tendon finger: tendons.md
+      - Command line: cli.md
+      - Scaling out: scaling.md
+      - Performance: performance.md
+      - Reproducing the paper: reproduce.md
+      - Development: development.md
+  - Notebooks:
+      - Quick start: notebooks/00_quickstart.ipynb
+      - PSO tuning: notebooks/01_pso_tuning.ipynb
+      - Gradient refinement: notebooks/02_gradient_refinement.ipynb
+      - Sweeps: notebooks/03_sweeps.ipynb
+  - API reference:
+      - api/index.md
+      - jaxfinger.dynamics: api/dynamics.md
+      - jaxfinger.controllers: api/controllers.md
+      - jaxfinger.sim: api/sim.md
+      - jaxfinger.optim: api/optim.md
+      - jaxfinger.scale: api/scale.md
+      - jaxfinger.io: api/io.md
+      - jaxfinger.plotting: api/plotting.md
+      - jaxfinger.paper: api/paper.md
+      - jaxfinger.cli: api/cli.md
+      - jaxfinger.runtime: api/runtime.md
