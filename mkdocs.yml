@@ -68,6 +68,7 @@ nav:
       - Scaling out: scaling.md
       - Performance: performance.md
       - Reproducing the paper: reproduce.md
+      - Design: design.md
       - Development: development.md
   - Notebooks:
       - Quick start: notebooks/00_quickstart.ipynb
