@@ -489,7 +489,8 @@ PD = Controller(name="pd", init=pd_init, step=pd_step, default_gains=PDGains())
 
 @pytest.mark.slow
 def test_a_user_defined_controller_runs_through_simulate_make_cost_and_tune():
-    """The README's ~25-line controller: no bounds or search space needed until tuning."""
+    """The ~25-line controller of docs/controllers.md: no bounds or search space needed until
+    tuning."""
     plant, scen = jf.plants.finger(), jf.scenarios.gaussian_noise(seed=0)
     traj = jf.simulate(plant, PD, PD.default_gains, scen, t_final=0.5)
     e = np.asarray(traj.e[:, 0])

@@ -1,0 +1,242 @@
+"""The documentation: README rendered from data, an API entry for every public name, pages a
+user can follow, and (with the `docs` extra) a strict build of the site."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import jaxfinger as jf
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+API = DOCS / "api"
+
+#: Pages being rewritten elsewhere that still cite issue numbers; each must still need its
+#: exemption (test below), so the entry goes when the page is clean.
+PENDING_REWRITE = {"tuning.md"}
+
+
+def _render_module():
+    spec = importlib.util.spec_from_file_location("render_readme", DOCS / "render_readme.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _api_blocks() -> dict[str, set[str] | None]:
+    """Every `::: dotted.name` of the API pages, with the members it renders (None: all of
+    them; `options: members: false` or `members: [a, b]` restrict them)."""
+    blocks: dict[str, set[str] | None] = {}
+    pattern = re.compile(r"^::: ([\w.]+)[ \t]*\n((?:[ \t]+\S.*\n)*)", re.M)
+    for page in API.glob("*.md"):
+        for name, options in pattern.findall(page.read_text(encoding="utf-8")):
+            listed = re.search(r"^\s+members:\s*(.+)$", options, re.M)
+            if listed is None:
+                blocks[name] = None
+            elif listed.group(1).strip() == "false":
+                blocks[name] = set()
+            else:
+                blocks[name] = set(re.findall(r"\w+", listed.group(1)))
+    return blocks
+
+
+def _renders(blocks, module: str | None, name: str) -> bool:
+    """Whether the block of `module` renders its member `name`."""
+    if module not in blocks:
+        return False
+    members = blocks[module]
+    return members is None or name in members
+
+
+def _documented(obj, blocks, package: str = "jaxfinger", name: str = "") -> bool:
+    """An object has an entry when the block of its defining module renders it; a module when
+    it has a block; a constant (no `__module__`) when a documented module of `package`
+    defines it under `name`."""
+    if inspect.ismodule(obj):
+        return obj.__name__ in blocks
+    if inspect.isclass(obj) or inspect.isfunction(obj):
+        return _renders(blocks, obj.__module__, obj.__name__)
+    return any(
+        getattr(mod, name, None) is obj and _renders(blocks, mod_name, name)
+        for mod_name, mod in list(sys.modules.items())
+        if (mod_name == package or mod_name.startswith(package + ".")) and mod is not None
+    )
+
+
+# --- the README ------------------------------------------------------------------------------
+
+
+def test_readme_is_what_the_template_and_the_data_render_now():
+    rendered = _render_module().render(ROOT)
+    current = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert current == rendered, "README.md is stale: run python docs/render_readme.py"
+
+
+def test_readme_is_short_and_keeps_what_ci_runs():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 200
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    assert '-e ".[dev]"' in ci and 'pip install -e ".[dev]"' in text
+    assert "python -m pytest -q" in ci and "python -m pytest -q" in text
+    assert 'python -m pytest -q -m "not slow"' in text
+
+
+def test_every_number_placeholder_has_data_and_every_datum_a_placeholder(tmp_path):
+    render = _render_module()
+    template = (ROOT / render.TEMPLATE).read_text(encoding="utf-8")
+    (tmp_path / "docs").mkdir()
+    shutil.copytree(DOCS / "benchmarks", tmp_path / "docs" / "benchmarks")
+    shutil.copytree(DOCS / "results", tmp_path / "docs" / "results")
+    (tmp_path / render.TEMPLATE).write_text(template + "\n{{ no_such_number }}\n")
+    with pytest.raises(KeyError, match="no_such_number"):
+        render.render(tmp_path)
+    (tmp_path / render.TEMPLATE).write_text(template.replace("{{ pso_run_s }}", "0.15"))
+    with pytest.raises(KeyError, match="pso_run_s"):
+        render.render(tmp_path)
+
+
+def test_a_changed_benchmark_changes_the_readme(tmp_path):
+    import json
+
+    render = _render_module()
+    (tmp_path / "docs").mkdir()
+    shutil.copytree(DOCS / "benchmarks", tmp_path / "docs" / "benchmarks")
+    shutil.copytree(DOCS / "results", tmp_path / "docs" / "results")
+    shutil.copy(ROOT / render.TEMPLATE, tmp_path / render.TEMPLATE)
+    suite = tmp_path / "docs" / "benchmarks" / "test_suite.json"
+    data = json.loads(suite.read_text())
+    data["full"]["minutes"] = 99.9
+    suite.write_text(json.dumps(data))
+    assert "in 99.9 min" in render.render(tmp_path)
+
+
+# --- the API reference -----------------------------------------------------------------------
+
+
+def test_every_name_of_jaxfinger_all_has_an_api_entry():
+    blocks = _api_blocks()
+    index = (API / "index.md").read_text(encoding="utf-8")
+    missing = []
+    for name in jf.__all__:
+        if f"`jf.{name}`" not in index:
+            missing.append(f"jf.{name} (not in api/index.md)")
+        if name != "__version__" and not _documented(getattr(jf, name), blocks):
+            missing.append(f"jf.{name} (no ::: block for its module)")
+    assert not missing, missing
+
+
+def test_every_public_module_has_an_api_entry():
+    blocks = _api_blocks()
+    modules = []
+    for path in sorted((ROOT / "jaxfinger").rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("")
+        parts = list(rel.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if parts[-1] == "__main__" or any(p.startswith("_") for p in parts[1:]):
+            continue
+        if len(parts) > 1:
+            modules.append(".".join(parts))
+    assert len(modules) > 50
+    missing = [m for m in modules if m not in blocks]
+    assert not missing, f"modules without a ::: block in docs/api/: {missing}"
+    stale = [b for b in blocks if b.startswith("jaxfinger") and b not in modules]
+    assert not stale, f"::: blocks naming no module: {stale}"
+
+
+@pytest.mark.parametrize(
+    "package",
+    ["controllers", "dynamics", "optim", "sim", "scale", "io", "plotting", "paper", "cli"],
+)
+def test_every_public_name_of_a_subpackage_has_an_api_entry(package):
+    module = importlib.import_module(f"jaxfinger.{package}")
+    blocks = _api_blocks()
+    names = getattr(module, "__all__", [])
+    missing = [n for n in names if not _documented(getattr(module, n), blocks, module.__name__, n)]
+    assert not missing, f"jaxfinger.{package}: {missing}"
+
+
+# --- pages a user can follow -----------------------------------------------------------------
+
+_UNFOLLOWABLE = re.compile(r"\bissues? \d+|\.\./shared/|shared/DESIGN\.md|What changed", re.I)
+
+
+def _pages():
+    yield ROOT / "README.md"
+    yield ROOT / "README.template.md"
+    yield from sorted(DOCS.rglob("*.md"))
+
+
+def test_no_page_cites_an_issue_number_or_a_file_outside_the_repository():
+    found = []
+    for page in _pages():
+        if page.name in PENDING_REWRITE and page.parent == DOCS:
+            continue
+        for lineno, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
+            if _UNFOLLOWABLE.search(line):
+                found.append(f"{page.relative_to(ROOT)}:{lineno}: {line.strip()}")
+    assert not found, "\n".join(found)
+
+
+@pytest.mark.parametrize("name", sorted(PENDING_REWRITE))
+def test_an_exempted_page_still_needs_its_exemption(name):
+    text = (DOCS / name).read_text(encoding="utf-8")
+    assert _UNFOLLOWABLE.search(text), f"docs/{name} is clean: remove it from PENDING_REWRITE"
+
+
+def test_the_site_navigation_lists_every_guide_and_only_pages_that_exist():
+    config = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    nav = config[config.index("\nnav:") :]
+    listed = set(re.findall(r"(?:: |- )([\w/.-]+\.(?:md|ipynb))\s*$", nav, re.M))
+    for rel in listed:
+        assert (DOCS / rel).exists(), rel
+    guides = {p.name for p in DOCS.glob("*.md")}
+    assert guides <= listed, f"guides missing from mkdocs.yml nav: {sorted(guides - listed)}"
+    notebooks = {f"notebooks/{p.name}" for p in (ROOT / "notebooks").glob("*.ipynb")}
+    assert notebooks <= listed, sorted(notebooks - listed)
+    api = {f"api/{p.name}" for p in API.glob("*.md")}
+    assert api <= listed, sorted(api - listed)
+
+
+def test_relative_links_between_pages_point_to_files_that_exist():
+    broken = []
+    for page in _pages():
+        text = re.sub(r"```.*?```", "", page.read_text(encoding="utf-8"), flags=re.S)
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+:", target) or target.startswith("#"):
+                continue
+            path = (page.parent / target.split("#")[0]).resolve()
+            if not path.exists():
+                broken.append(f"{page.relative_to(ROOT)} -> {target}")
+    assert not broken, broken
+
+
+# --- the site itself (the `docs` extra) ------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_the_site_builds_strictly(tmp_path):
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings")
+    pytest.importorskip("mkdocs_jupyter")
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert (tmp_path / "api" / "sim" / "index.html").exists()
+    assert (tmp_path / "notebooks" / "00_quickstart" / "index.html").exists()
