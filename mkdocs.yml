@@ -4,6 +4,9 @@ docs_dir: docs
 site_dir: site
 strict: true
 
+extra_css:
+  - stylesheets/extra.css
+
 theme:
   name: material
   features:
