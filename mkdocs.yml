@@ -73,6 +73,11 @@ nav:
       - Reproducing the paper: reproduce.md
       - Design: design.md
       - Development: development.md
+  - Committed runs:
+      - "Finger: the paper's claims": results/claims.md
+      - "Finger: tables": results/tables.md
+      - "Tendon finger: the paper's claims": results_tendon/claims.md
+      - "Tendon finger: tables": results_tendon/tables.md
   - Notebooks:
       - Quick start: notebooks/00_quickstart.ipynb
       - PSO tuning: notebooks/01_pso_tuning.ipynb
