@@ -23,7 +23,7 @@ API = DOCS / "api"
 
 #: Pages being rewritten elsewhere that still cite issue numbers; each must still need its
 #: exemption (test below), so the entry goes when the page is clean.
-PENDING_REWRITE = {"tuning.md"}
+PENDING_REWRITE: set[str] = set()
 
 
 def _render_module():

@@ -793,9 +793,7 @@ def test_every_readme_python_block_runs_as_pasted(tmp_path, index):
     if index >= len(blocks):
         pytest.skip(f"README has {len(blocks)} python blocks")
     code = blocks[index]
-    missing = _needs_missing_names(code)
-    if missing:  # remove once the tuning redesign (jf.Problem, jf.PSO, ...) has landed
-        pytest.skip(f"README block {index + 1} uses names jaxfinger lacks yet: {missing}")
+    assert not _needs_missing_names(code), f"README block {index + 1} names what jf lacks"
     env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
     proc = subprocess.run(
         [sys.executable, "-c", code],

@@ -22,45 +22,21 @@ __all__ = ["tune_keywords"]
 _GRADIENTS = {"auto": Auto, "autodiff": Autodiff, "smoothed": Smoothed}
 
 
-def tune_keywords(
-    plant,
-    controller,
-    scenario_or_batch,
-    *,
-    key,
-    space=None,
-    config=None,
-    objective="paper",
-    aggregate="mean",
-    alpha=0.2,
-    base_gains=None,
-    n_particles=20,
-    n_iterations=30,
-    params=None,
-    bounds="reflect",
-    refine_steps=0,
-    learning_rate=None,
-    optimizer=None,
-    smoothing=None,
-    progress=False,
-    checkpoint_dir=None,
-    checkpoint_every=5,
-    resume=False,
-    sharded=None,
-    callback=None,
-    start_candidate=True,
-    noise_seeds=None,
-    holdout_seeds=DEFAULT_HOLDOUT,
-    validation_seeds=None,
-    finalists=DEFAULT_FINALISTS,
-    gradient="auto",
-    parametrization="box",
-    smoothing_scale=None,
-    n_pairs=None,
-    per_joint=None,
-    **settings,
-):
-    """`tune` in the 0.1 keyword form (see `problem_and_parts` for the mapping); warns."""
+#: The options of the keyword form and their 0.1 defaults; any other keyword is a SimConfig
+#: field (`t_final=2.0`, ...).
+OPTIONS = dict(
+    space=None, config=None, objective="paper", aggregate="mean", alpha=0.2, base_gains=None,
+    n_particles=20, n_iterations=30, params=None, bounds="reflect", refine_steps=0,
+    learning_rate=None, optimizer=None, smoothing=None, progress=False, checkpoint_dir=None,
+    checkpoint_every=5, resume=False, sharded=None, callback=None, start_candidate=True,
+    noise_seeds=None, holdout_seeds=DEFAULT_HOLDOUT, validation_seeds=None,
+    finalists=DEFAULT_FINALISTS, gradient="auto", parametrization="box", smoothing_scale=None,
+    n_pairs=None, per_joint=None,
+)  # fmt: skip
+
+
+def tune_keywords(plant, controller, scenario_or_batch, *, key, **options):
+    """`tune` in the 0.1 keyword form, mapped onto the parts (module docstring); warns."""
     warnings.warn(
         "tune(plant, controller, scenario, key=..., **options) is deprecated; use "
         "tune(jf.Problem(plant, controller, scenario, config=..., aggregate=...), "
@@ -69,42 +45,47 @@ def tune_keywords(
         DeprecationWarning,
         stacklevel=3,
     )
-    if not (isinstance(refine_steps, int) and refine_steps >= 0):
-        raise ValueError(f"refine_steps must be an integer >= 0, got {refine_steps!r}")
-    if gradient not in _GRADIENTS:
-        raise ValueError(f"gradient must be one of {list(_GRADIENTS)}, got {gradient!r}")
+    o = {**OPTIONS, **{k: v for k, v in options.items() if k in OPTIONS}}
+    settings = {k: v for k, v in options.items() if k not in OPTIONS}
+    steps = o["refine_steps"]
+    if not (isinstance(steps, int) and steps >= 0):
+        raise ValueError(f"refine_steps must be an integer >= 0, got {steps!r}")
+    if o["gradient"] not in _GRADIENTS:
+        raise ValueError(f"gradient must be one of {list(_GRADIENTS)}, got {o['gradient']!r}")
     problem = Problem(
         plant,
         controller,
         scenario_or_batch,
-        config=config_of(config, settings),
-        objective=objective,
-        aggregate=as_aggregate(aggregate, alpha),
-        space=space,
-        per_joint=per_joint,
-        base_gains=base_gains,
+        config=config_of(o["config"], settings),
+        objective=o["objective"],
+        aggregate=as_aggregate(o["aggregate"], o["alpha"]),
+        space=o["space"],
+        per_joint=o["per_joint"],
+        base_gains=o["base_gains"],
     )
-    stages = [PSO(n_particles, n_iterations, params, bounds, start_candidate, finalists)]
-    if refine_steps > 0:
+    pso_args = ("n_particles", "n_iterations", "params", "bounds", "start_candidate", "finalists")
+    stages = [PSO(*(o[k] for k in pso_args))]
+    if steps > 0:
+        gradient = _GRADIENTS[o["gradient"]](scale=o["smoothing_scale"], n_pairs=o["n_pairs"])
         stages.append(
             Refine(
-                optimizer="adam" if optimizer is None else optimizer,
-                n_steps=refine_steps,
-                gradient=_GRADIENTS[gradient](scale=smoothing_scale, n_pairs=n_pairs),
-                box=parametrization,
-                learning_rate=learning_rate,
-                smoothing=smoothing,
+                optimizer="adam" if o["optimizer"] is None else o["optimizer"],
+                n_steps=steps,
+                gradient=gradient,
+                box=o["parametrization"],
+                learning_rate=o["learning_rate"],
+                smoothing=o["smoothing"],
                 when="always",  # the 0.1 series refined whenever asked
             )
         )
-    seeds = Seeds(train=noise_seeds, validation=validation_seeds, holdout=holdout_seeds)
+    seeds = Seeds(o["noise_seeds"], o["validation_seeds"], o["holdout_seeds"])
     run = RunControl(
-        checkpoint_dir=checkpoint_dir,
-        every=checkpoint_every,
-        resume=resume,
-        progress=bool(progress),
-        callback=callback,
-        sharded=sharded,
+        checkpoint_dir=o["checkpoint_dir"],
+        every=o["checkpoint_every"],
+        resume=o["resume"],
+        progress=bool(o["progress"]),
+        callback=o["callback"],
+        sharded=o["sharded"],
     )
     from .tuning import tune
 

@@ -194,50 +194,19 @@ def _summary(res, table, labels, wall) -> str:
     return "\n".join(lines)
 
 
-def save(
-    res, out, *, provenance: dict | None = None, t_start: float | None = None, reference=None
-) -> list[str]:
-    """Write `res`'s result set into `out` (see the module docstring); returns the names.
-
-    Args:
-      res: a `TuneResult`.
-      out: the folder (created if absent).
-      provenance: extra JSON-ready parameters of the record (e.g. the CLI's arguments); a
-        `"seeds"` entry is merged into the record's seeds.
-      t_start: `time.perf_counter()` of the caller's start (default: now minus `res.wall_s`).
-      reference: `{gain: value}` drawn as a reference line in fig. 6 (e.g. the paper's optimum).
-    """
+def _histories(res, trajs, path, reference) -> dict:
+    """Write the PSO and refinement histories (CSV) and figures; the arrays of history.npz."""
     from ..io import files
-    from ..io import provenance as provenance_lib
     from ..plotting import tuning as tuning_plots
 
-    os.makedirs(out, exist_ok=True)
-    t0 = time.perf_counter() - res.wall_s if t_start is None else t_start
-    written: list[str] = []
-
-    def path(name):
-        written.append(name)
-        return os.path.join(out, name)
-
-    labels = describe_batch(res.problem.plant, res.training.batch)
-    trajs, table = _first_scenario_table(res)
-    best = controllers_lib.gains_to_dict(res.gains)
-    provenance_lib.atomic_write_json(  # per-joint gains: a list, one number per joint
-        path("best_gains.json"),
-        {k: [float(e) for e in v] if isinstance(v, list) else float(v) for k, v in best.items()},
-    )
     names = list(res.space.names)
     pso_r, rr = res.pso_result, res.refine_result
     arrays = {"names": np.asarray(names)}
     if pso_r is not None:
         hist = pso_r.history
         files.atomic_write_text(path("history.csv"), history_csv(names, hist))
-        arrays.update(
-            {
-                f: np.asarray(getattr(hist, f))
-                for f in ("best_fitness", "mean_fitness", "best_position", "positions")
-            }
-        )
+        fields = ("best_fitness", "mean_fitness", "best_position", "positions")
+        arrays.update({f: np.asarray(getattr(hist, f)) for f in fields})
         tuning_plots.plot_fitness(
             hist.best_fitness, hist.mean_fitness, path("fig05_pso_fitness.png")
         )
@@ -259,7 +228,43 @@ def save(
             error_before=np.asarray(before.e[:, 0]),
             error_after=np.asarray(trajs.get("final", before).e[:, 0]),
         )
+    return arrays
+
+
+def save(
+    res, out, *, provenance: dict | None = None, t_start: float | None = None, reference=None
+) -> list[str]:
+    """Write `res`'s result set into `out` (see the module docstring); returns the names.
+
+    Args:
+      res: a `TuneResult`.
+      out: the folder (created if absent).
+      provenance: extra JSON-ready parameters of the record (e.g. the CLI's arguments); a
+        `"seeds"` entry is merged into the record's seeds.
+      t_start: `time.perf_counter()` of the caller's start (default: now minus `res.wall_s`).
+      reference: `{gain: value}` drawn as a reference line in fig. 6 (e.g. the paper's optimum).
+    """
+    from ..io import files
+    from ..io import provenance as provenance_lib
+
+    os.makedirs(out, exist_ok=True)
+    t0 = time.perf_counter() - res.wall_s if t_start is None else t_start
+    written: list[str] = []
+
+    def path(name):
+        written.append(name)
+        return os.path.join(out, name)
+
+    labels = describe_batch(res.problem.plant, res.training.batch)
+    trajs, table = _first_scenario_table(res)
+    best = controllers_lib.gains_to_dict(res.gains)
+    provenance_lib.atomic_write_json(  # per-joint gains: a list, one number per joint
+        path("best_gains.json"),
+        {k: [float(e) for e in v] if isinstance(v, list) else float(v) for k, v in best.items()},
+    )
+    arrays = _histories(res, trajs, path, reference)
     files.atomic_savez(path("history.npz"), **arrays)
+    pso_r, rr = res.pso_result, res.refine_result
     wall = {
         "total": time.perf_counter() - t0,
         "tune": res.wall_s,

@@ -21,7 +21,8 @@ from . import holdout as holdout_lib
 from .result import Costs, TuneResult
 from .robust import aggregate_costs
 from .space import from_gains, on_faces
-from .stages import PSO, Refine, _key_list, _sort_key
+from .stage_base import _key_list, _sort_key
+from .stages import PSO, Refine
 
 __all__ = ["finish"]
 

@@ -204,6 +204,19 @@ def _check_stages(stages) -> tuple:
     return tuple(stages)
 
 
+def _checked(key, stages, seeds, run) -> tuple:
+    """`(stages, seeds, run)` with the defaults filled in, each checked (TypeError/ValueError)."""
+    _check_key(key)
+    stages = _check_stages(stages)
+    seeds = Seeds() if seeds is None else seeds
+    run = RunControl() if run is None else run
+    if not isinstance(seeds, Seeds):
+        raise TypeError(f"seeds must be a jf.Seeds, got {type(seeds).__name__}")
+    if not isinstance(run, RunControl):
+        raise TypeError(f"run must be a jf.RunControl, got {type(run).__name__}")
+    return stages, seeds, run
+
+
 def tune(
     problem: Problem,
     stages=DEFAULT_STAGES,
@@ -241,25 +254,13 @@ def tune(
             "belong to jf.Problem, jf.PSO, jf.Refine, jf.Seeds or jf.RunControl)"
         )
     t0 = time.perf_counter()
-    _check_key(key)
-    stages = _check_stages(stages)
-    seeds = Seeds() if seeds is None else seeds
-    run = RunControl() if run is None else run
-    if not isinstance(seeds, Seeds):
-        raise TypeError(f"seeds must be a jf.Seeds, got {type(seeds).__name__}")
-    if not isinstance(run, RunControl):
-        raise TypeError(f"run must be a jf.RunControl, got {type(run).__name__}")
+    stages, seeds, run = _checked(key, stages, seeds, run)
     refining = any(isinstance(s, Refine) for s in stages)
     train_b, val_b, hold_b = seeds.batches(problem.plant, problem.scenario, refining=refining)
     training = problem.evaluator(train_b)
     # The other streams: same fitness (one compiled program), other data.
     validation = None if val_b is None else problem.evaluator(val_b, config=training.config)
-    run.phase(
-        f"tune: {problem.describe()}; {batch_size(train_b)} training, "
-        f"{0 if val_b is None else batch_size(val_b)} validation, "
-        f"{0 if hold_b is None else batch_size(hold_b)} held-out scenario(s); stages "
-        f"{' -> '.join(s.name for s in stages)} (the first iteration compiles)"
-    )
+    run.phase(_describe(problem, stages, train_b, val_b, hold_b))
     if run.checkpoint_dir is not None:
         os.makedirs(run.checkpoint_dir, exist_ok=True)
     n_devices = len(jax.devices()) if run.sharded or run.sharded is None else 1
@@ -288,6 +289,17 @@ def tune(
 
     return finish(
         problem, stages, reports, training, hold_b, settings, seeds, key, n_devices, run, t0
+    )
+
+
+def _describe(problem, stages, *batches) -> str:
+    sizes = ", ".join(
+        f"{0 if b is None else batch_size(b)} {what}"
+        for b, what in zip(batches, ("training", "validation", "held-out"), strict=True)
+    )
+    return (
+        f"tune: {problem.describe()}; {sizes} scenario(s); stages "
+        f"{' -> '.join(s.name for s in stages)} (the first iteration compiles)"
     )
 
 
