@@ -96,7 +96,7 @@ def test_problem_accepts_names_and_normalises_them(problem):
 
 
 def test_the_parts_give_the_same_result_as_the_deprecated_keyword_form(problem):
-    stages = (jf.PSO(6, 3), jf.Refine(n_steps=2))
+    stages = (jf.PSO(6, 3), jf.Refine(n_steps=2, when="always"))  # the keyword form's refine
     seeds = jf.Seeds(train=2, holdout=2)
     new = jf.tune(problem, stages, seeds, key=KEY, run=jf.RunControl(progress=False))
     with pytest.warns(DeprecationWarning, match=r"use tune\(jf.Problem"):
@@ -126,6 +126,63 @@ def test_the_parts_give_the_same_result_as_the_deprecated_keyword_form(problem):
     assert new.cost.train_x64 <= problem.evaluator(new.training.batch).cost_of_x64(
         problem.base_gains
     )
+
+
+def _context(problem, finalists):
+    """A stage context whose PSO report holds `finalists` ({"label", "x", "cost_x64"})."""
+    _, val, _ = jf.Seeds(train=2, validation=4).batches(
+        problem.plant, problem.scenario, refining=True
+    )
+    train, _, _ = jf.Seeds(train=2).batches(problem.plant, problem.scenario, refining=False)
+    pso = jf.stages.StageReport(
+        "pso", problem.base_gains, True, "", details={"finalists": finalists}
+    )
+    training = problem.evaluator(train)
+    validation = problem.evaluator(val, config=training.config)
+    return jf.stages.StageContext(
+        problem, training, validation, KEY, jf.RunControl(), None, None, {"pso": pso}
+    )
+
+
+def test_refinement_is_skipped_exactly_when_the_finalists_agree_within_the_noise_floor(problem):
+    x_table1 = [float(v) for v in jf.tuning.from_gains(problem.space, problem.base_gains)]
+    far = [problem.space.upper[0], problem.space.lower[1], problem.space.upper[2]]
+    start = {"label": "start", "x": None, "cost_x64": 1.0}
+    same = [
+        {"label": "pso", "x": x_table1, "cost_x64": 0.1},
+        {"label": "particle 3", "x": x_table1, "cost_x64": 0.1},
+        start,
+    ]
+    skip, facts = jf.stages.converged(_context(problem, same), problem.base_gains)
+    assert skip and facts["spread"] == 0.0 and facts["message"].startswith("skipped: PSO's 2")
+    apart = [
+        {"label": "pso", "x": x_table1, "cost_x64": 0.1},
+        {"label": "particle 1", "x": far, "cost_x64": 5.0},
+        start,
+    ]
+    skip, facts = jf.stages.converged(_context(problem, apart), problem.base_gains)
+    assert not skip and facts["spread"] > facts["floor"] > 0 and facts["message"] == ""
+    # One finite finalist (or no PSO stage): nothing to compare, refinement runs.
+    skip, _ = jf.stages.converged(_context(problem, same[:1] + [start]), problem.base_gains)
+    assert not skip
+
+
+def test_a_skipped_refinement_hands_on_its_start_and_the_result_still_saves(problem, tmp_path):
+    res = jf.tune(
+        problem, (jf.PSO(6, 3), jf.Refine(n_steps=2)), jf.Seeds(train=2, holdout=2), key=KEY
+    )
+    report = res.stages["refine"]
+    if report.details.get("skipped"):
+        assert report.result is None and not report.accepted and res.refine_result is None
+        assert (
+            report.message.startswith("skipped:")
+            and report.details["spread"] <= report.details["floor"]
+        )
+        assert jax.tree.map(float, res.gains) == jax.tree.map(float, res.stages["pso"].gains)
+    else:
+        assert res.refine_result is not None
+    assert "refine: " in res.summary()
+    assert "best_gains.json" in res.save(tmp_path)
 
 
 class RandomSearch:

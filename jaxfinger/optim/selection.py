@@ -167,11 +167,11 @@ def _run_settings(problem, stages, reports, training, settings, seeds, key) -> d
         )
     for s in stages:
         out[f"stage_{s.name}"] = settings[s.name]
-    if ref is not None:
+    if ref is not None:  # rr is None where the stage was skipped
         out.update(
-            gradient=rr.gradient,
+            gradient="skipped" if rr is None else rr.gradient,
             gradient_requested=ref.gradient.kind,
-            optimizer=rr.optimizer,
+            optimizer="skipped" if rr is None else rr.optimizer,
             parametrization=ref.box,
             learning_rate=settings[ref.name]["learning_rate"],
         )
