@@ -8,12 +8,12 @@
 
 The layers, bottom up (each imports only the ones below it):
 
+    io/           atomic files, checkpoints, provenance, progress lines (imports no layer)
     dynamics/     plants, integrators, stability of the time stepping
     controllers/  the Controller interface, the observer, one file per control law, registry
     sim/          SimConfig, scenarios and batches, the rollout scan, metrics, objectives
     optim/        search spaces, PSO, gradient refinement, the host-loop driver, tuning
     scale/        device sharding
-    io/           atomic files, checkpoints, provenance, progress lines
     plotting/     matplotlib figures (no computation)
     paper/        the paper's experiments, claims and report (the library knows nothing of it)
     cli/          the `jaxfinger` command

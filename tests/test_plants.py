@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from jaxfinger import integrators, plants
+from jaxfinger.dynamics import joint_plant
 from jaxfinger.dynamics.plants import PlantState
 
 
@@ -208,7 +209,7 @@ def test_inertia_matrix_matches_the_com_jacobian_form():
     the autodiff Jacobian of the COM positions."""
     plant = plants.finger3()
     q = jnp.array([0.4, -1.1, 2.3])
-    jv = jax.jacfwd(lambda q_: plants._com_positions(plant, q_))(q)
+    jv = jax.jacfwd(lambda q_: joint_plant._com_positions(plant, q_))(q)
     jw = jnp.tril(jnp.ones((3, 3)))
     expected = jnp.einsum("i,iak,ial->kl", plant.mass, jv, jv) + jnp.einsum(
         "i,ik,il->kl", plant.link_inertia, jw, jw

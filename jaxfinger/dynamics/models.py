@@ -1,11 +1,14 @@
-"""What every plant model offers, whichever it is: the flexible-joint `plants.Plant` (paper
-eqs. 1-2) or the tendon-space `tendons.TendonPlant`.
+"""The registry of plant models and presets: what every plant model offers, whichever it is
+(the flexible-joint `plants.Plant`, paper eqs. 1-2, or the tendon-space `tendons.TendonPlant`),
+and every preset by name. The only place that dispatches on a plant's type.
 
 Code that takes "a plant" (the closed loop, costs, tuning, sweeps, the paper's experiments)
 calls these functions rather than one model's module, so both models work everywhere. The
 dispatch is on the Python type (static), never on traced values.
 
+    models.get("finger_tendon")         # a preset of either model by name (= jf.plants.get)
     models.is_plant(x)                  # either model
+    models.is_joint(x), is_tendon(x)    # which model
     models.n_joints(plant)              # n, from the shapes
     models.scale_inertia(plant, 1.2)    # the true plant of Table 2's +20 % inertia
     models.with_nominal(plant, jbar)    # the controllers' nominal inertia replaced
@@ -17,15 +20,19 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from . import plants, tendons
-from .plants import Plant
-from .tendons import TendonPlant
+from . import joint_plant, joint_presets, tendon_plant, tendon_presets
+from .joint_plant import Plant
+from .tendon_plant import TendonPlant
 
 __all__ = [
+    "JOINT_PRESETS",
     "PLANT_TYPES",
+    "TENDON_PRESETS",
     "check",
     "field_path",
     "field_names",
+    "get",
+    "is_joint",
     "is_plant",
     "is_rigid",
     "is_tendon",
@@ -43,6 +50,11 @@ def is_plant(x) -> bool:
     return isinstance(x, PLANT_TYPES)
 
 
+def is_joint(plant) -> bool:
+    """Whether `plant` is a flexible-joint `Plant` (`jf.plants.*`)."""
+    return isinstance(plant, Plant)
+
+
 def is_tendon(plant) -> bool:
     """Whether `plant` is a tendon-space `TendonPlant`."""
     return isinstance(plant, TendonPlant)
@@ -50,14 +62,14 @@ def is_tendon(plant) -> bool:
 
 def n_joints(plant) -> int:
     """Number of joints `n` (static: read from the shapes)."""
-    return plants.n_joints(plant.link if is_tendon(plant) else plant)
+    return joint_plant.n_joints(plant.link if is_tendon(plant) else plant)
 
 
 def scale_inertia(plant, factor):
     """The true plant with every inertia (links, load, rotors) scaled by `factor`; `jbar` kept."""
     if is_tendon(plant):
-        return tendons.scale_inertia(plant, factor)
-    return plants.scale_inertia(plant, factor)
+        return tendon_plant.scale_inertia(plant, factor)
+    return joint_plant.scale_inertia(plant, factor)
 
 
 def with_nominal(plant, jbar):
@@ -70,16 +82,16 @@ def with_nominal(plant, jbar):
 
 def is_rigid(plant) -> bool:
     """Whether a concrete plant has a rigid transmission (a tendon plant never has)."""
-    return False if is_tendon(plant) else plants.is_rigid(plant)
+    return False if is_tendon(plant) else joint_plant.is_rigid(plant)
 
 
 def check(plant):
     """Validate a concrete plant of either model; ValueError names the first bad parameter."""
     if is_tendon(plant):
-        return tendons.check(plant)
+        return tendon_plant.check(plant)
     if not isinstance(plant, Plant):
         raise TypeError(f"expected a Plant or a TendonPlant, got {type(plant).__name__}")
-    return plants.check(plant)
+    return joint_plant.check(plant)
 
 
 def field_names(plant) -> tuple[str, ...]:
@@ -103,3 +115,22 @@ def field_path(plant, field: str) -> str:
     if is_tendon(plant) and field not in TendonPlant._fields:
         return f"link.{field}"
     return field
+
+
+# ---------------------------------------------------------------------------------------------
+# Presets of either model, by name.
+
+#: The flexible-joint presets (`jf.plants.PRESETS`): name -> function returning a `Plant`.
+JOINT_PRESETS = joint_presets.PRESETS
+#: The tendon-space presets (`jf.tendons.PRESETS`), also served by `get`.
+TENDON_PRESETS = tuple(tendon_presets.PRESETS)
+
+
+def get(name: str) -> Plant:
+    """A preset by name: one of `JOINT_PRESETS`, or of `TENDON_PRESETS` (a `TendonPlant`)."""
+    if name in TENDON_PRESETS:
+        return tendon_presets.get(name)
+    if name not in JOINT_PRESETS:
+        valid = sorted(JOINT_PRESETS) + list(TENDON_PRESETS)
+        raise ValueError(f"unknown plant {name!r}; valid names: {valid}")
+    return JOINT_PRESETS[name]()

@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import integrators, plants
-from .plants import Plant, PlantState
+from . import integrators, joint_plant
+from .joint_plant import Plant, PlantState
 
 __all__ = [
     "minimum_stable_substeps",
@@ -28,13 +28,13 @@ __all__ = [
 
 
 def _first_order_field(plant: Plant, rigid: bool):
-    n = plants.n_joints(plant)
+    n = joint_plant.n_joints(plant)
 
     def field(y):
         q, th, qd, thd = jnp.split(y, 4) if not rigid else (y[:n], y[:n], y[n:], y[n:])
         state = PlantState(q, qd, th, thd)
         zero = jnp.zeros(n, y.dtype)
-        qdd, thdd = plants.acceleration(plant, state, zero, zero, rigid)
+        qdd, thdd = joint_plant.acceleration(plant, state, zero, zero, rigid)
         if rigid:
             return jnp.concatenate([qd, qdd])
         return jnp.concatenate([qd, thd, qdd, thdd])
@@ -44,7 +44,7 @@ def _first_order_field(plant: Plant, rigid: bool):
 
 def _rest_vector(plant: Plant, rigid: bool):
     q = jnp.asarray(plant.spring_rest)
-    st = plants.rest_state(plant, q, jnp.zeros_like(q), rigid)
+    st = joint_plant.rest_state(plant, q, jnp.zeros_like(q), rigid)
     if rigid:
         return jnp.concatenate([st.q, st.qd])
     return jnp.concatenate([st.q, st.theta, st.qd, st.thetad])
@@ -61,7 +61,7 @@ def _field_jacobian(plant: Plant, rigid: bool):
 @functools.partial(jax.jit, static_argnames=("integrator", "rigid"))
 def _step_jacobian(plant: Plant, h, integrator: str, rigid: bool):
     field = _first_order_field(plant, rigid)
-    n = plants.n_joints(plant)
+    n = joint_plant.n_joints(plant)
     k = n if rigid else 2 * n
     step_fn = integrators.get(integrator)
 

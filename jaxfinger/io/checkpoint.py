@@ -98,7 +98,7 @@ def save(path: str | os.PathLike, tree: Any, metadata: dict | None = None) -> No
             written).
         OSError: if writing fails; the previous file at ``path`` is then left untouched.
     """
-    from ..scale.distributed import to_host  # gathers leaves split over several processes
+    from .processes import to_host  # gathers leaves split over several processes
 
     path = check_path(path)
     paths, leaves, _ = _leaf_paths(tree)

@@ -190,7 +190,7 @@ def _write(folder: str, command: str, status: str, produced, argv) -> dict:
         "files": dict(sorted(entries.items())),
     }
     if files.in_distributed_run():
-        from ..scale.distributed import layout
+        from .processes import layout
 
         data["processes"] = layout()
     files.atomic_write_text(os.path.join(folder, MANIFEST), json.dumps(data, indent=2) + "\n")

@@ -144,7 +144,7 @@ def environment() -> dict[str, Any]:
     import jaxlib
 
     from .. import __version__, runtime
-    from ..scale.distributed import layout
+    from .processes import layout
 
     devices = jax.devices()
     return {

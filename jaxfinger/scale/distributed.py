@@ -42,6 +42,8 @@ import numpy as np
 
 from .._process import exit_now
 from ..io import files
+from ..io.processes import _STATE, layout, to_host
+from .sharding import shard_evaluate_across_processes
 
 __all__ = [
     "DEFAULT_HEARTBEAT_TIMEOUT_S",
@@ -76,7 +78,6 @@ _ENV = {
     "num_processes": ("JAXFINGER_NUM_PROCESSES", "JAX_NUM_PROCESSES"),
     "process_id": ("JAXFINGER_PROCESS_ID", "JAX_PROCESS_ID"),
 }
-_STATE: dict[str, Any] = {}
 
 
 class DistributedError(ValueError):
@@ -333,24 +334,6 @@ def barrier(name: str) -> None:
     files.barrier(name)
 
 
-def layout() -> dict:
-    """The process layout, for provenance records and manifests (JSON-able).
-
-    Returns:
-      ``{"num_processes", "process_id", "local_device_count", "global_device_count",
-      "coordinator", "heartbeat_timeout_s"}`` (the last two None in an ordinary run).
-    """
-    wanted = _STATE.get("settings") or {}
-    return {
-        "num_processes": jax.process_count(),
-        "process_id": jax.process_index(),
-        "local_device_count": jax.local_device_count(),
-        "global_device_count": jax.device_count(),
-        "coordinator": wanted.get("coordinator"),
-        "heartbeat_timeout_s": _STATE.get("heartbeat_timeout_s"),
-    }
-
-
 def global_array(host: Any, sharding: jax.sharding.Sharding) -> Any:
     """A global array (a pytree of them) from host data that every process holds in full.
 
@@ -366,97 +349,6 @@ def global_array(host: Any, sharding: jax.sharding.Sharding) -> Any:
         lambda x: jax.make_array_from_process_local_data(sharding, np.asarray(x), np.shape(x)),
         host,
     )
-
-
-def to_host(x: Any) -> np.ndarray:
-    """A NumPy copy of `x` on every process, also when it is spread over other processes.
-
-    Fully replicated arrays are read from this process's copy; an array split over several
-    processes' devices is gathered with ``multihost_utils.process_allgather`` (a collective:
-    every process must call it). Anything else is ``np.asarray(x)``.
-    """
-    if isinstance(x, jax.Array) and not x.is_fully_addressable:
-        if x.is_fully_replicated:
-            return np.asarray(x.addressable_data(0))
-        from jax.experimental import multihost_utils
-
-        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
-    return np.asarray(x)
-
-
-def shard_evaluate_across_processes(batched_fn, mesh: jax.sharding.Mesh):
-    """`sharding.shard_evaluate` for a mesh over several processes' devices (it calls this).
-
-    The rows are split with ``shard_map``: every device evaluates its slice of ``x``
-    (``batched_fn`` on ``n / n_devices`` rows, as in the single-process sharded run) and the
-    outputs are all-gathered, so inputs and outputs are replicated on every device of every
-    process. Nothing around the call (e.g. the PSO state inside ``pso.minimize``'s step)
-    inherits a split over processes, and every process can read every result
-    (``np.asarray``); host inputs are placed by each process from its own copy, and the only
-    traffic is the all-gather of the outputs.
-
-    Args:
-      batched_fn: ``batched_fn(x, *args) -> out``, every leaf of ``out`` with leading size n.
-      mesh: a 1-D mesh with axis ``"particles"`` over several processes' devices.
-
-    Returns:
-      ``evaluate(x, *args)``, callable eagerly (host data: the same on every process) or
-      inside ``jit``; ``evaluate.mesh`` is ``mesh``.
-    """
-    import functools
-
-    from jax.sharding import NamedSharding, PartitionSpec
-
-    from . import sharding
-    from .sharding import AXIS
-
-    n_devices = mesh.devices.size
-    replicated = NamedSharding(mesh, PartitionSpec())
-
-    def body(x, *args):
-        rows = jax.tree.leaves(x)[0].shape[0] // n_devices
-        start = jax.lax.axis_index(AXIS) * rows
-        mine = jax.tree.map(lambda a: jax.lax.dynamic_slice_in_dim(a, start, rows, 0), x)
-        out = batched_fn(mine, *args)
-        return jax.tree.map(lambda o: jax.lax.all_gather(o, AXIS, tiled=True), out)
-
-    mapped = jax.jit(
-        jax.shard_map(
-            body, mesh=mesh, in_specs=PartitionSpec(), out_specs=PartitionSpec(), check_vma=False
-        )
-    )
-
-    def place(tree):
-        def put(a):
-            if isinstance(a, jax.core.Tracer):
-                return jax.lax.with_sharding_constraint(a, replicated)
-            if isinstance(a, np.ndarray | np.generic):
-                # Host data, the same on every process: each places its own copy, no traffic.
-                return jax.make_array_from_process_local_data(replicated, a, a.shape)
-            if isinstance(a, jax.Array) and a.is_fully_addressable and a.committed:
-                return jax.make_array_from_process_local_data(replicated, np.asarray(a), a.shape)
-            return a  # Python scalars and uncommitted arrays: jit places them (weak types kept)
-
-        return jax.tree.map(put, tree)
-
-    def pad(x):  # to LANES rows per device, as in the one-process run
-        n_padded = sharding.padded_size(sharding.leading_rows(x), n_devices, sharding.LANES)
-        return jax.tree.map(lambda a: sharding.pad_rows(a, n_padded), x)
-
-    @functools.wraps(batched_fn)
-    def evaluate(x, *args):
-        n = sharding.leading_rows(x)
-        out = mapped(place(pad(x)), *place(args))
-        n_padded = sharding.padded_size(n, n_devices, sharding.LANES)
-        return out if n == n_padded else jax.tree.map(lambda o: o[:n], out)
-
-    def compile(x, *args) -> None:
-        """Compiles the program ``evaluate(x, *args)`` will run (no evaluation)."""
-        mapped.lower(place(pad(x)), *place(args)).compile()
-
-    evaluate.compile = compile
-    evaluate.mesh = mesh
-    return evaluate
 
 
 _PEER_FAILURE_MARKERS = (

@@ -38,8 +38,8 @@ from ..sim import scenarios as scenarios_mod
 from ..sim.config import SimConfig
 from ..sim.cost import make_cost
 from ..sim.gradients import value_and_grad
+from ..sim.loop import as_dtype
 from ..sim.objective import Objective
-from ..sim.scan import as_dtype
 
 __all__ = ["SensitivityReport", "sensitivity"]
 

@@ -21,7 +21,8 @@ participant that has no thread left to run on, and XLA aborts the process after 
 rendezvous timeout (reproduced with a sharded PSO step on 2 host devices, 64 particles: the
 first run aborted, `all reduce ... only 1 of them arrived`). Under ``jit`` (a tracer argument)
 the placement becomes a sharding constraint and XLA may add collectives; jaxfinger itself uses
-that path only across processes (`jaxfinger.scale.distributed`, one device per process).
+that path only across processes (:func:`shard_evaluate_across_processes`, one device per
+process).
 
 Rows per device are padded to a multiple of :data:`LANES`, and at most :data:`LANES` rows run
 unpadded on the first device, so the results are bit-identical for any device count
@@ -64,6 +65,7 @@ __all__ = [
     "pad_rows",
     "padded_size",
     "shard_evaluate",
+    "shard_evaluate_across_processes",
 ]
 
 Array = jax.Array
@@ -203,8 +205,6 @@ def shard_evaluate(
     sharded = NamedSharding(mesh, PartitionSpec(AXIS))
     replicated = replicated_sharding(mesh)
     if len({d.process_index for d in mesh.devices.flat}) > 1:  # several processes
-        from .distributed import shard_evaluate_across_processes
-
         return shard_evaluate_across_processes(batched_fn, mesh)
     jitted = jax.jit(batched_fn)
 
@@ -248,4 +248,72 @@ def shard_evaluate(
     evaluate.compile = compile
 
     evaluate.mesh = mesh  # for introspection (tests, benchmarks)
+    return evaluate
+
+
+def shard_evaluate_across_processes(batched_fn, mesh: jax.sharding.Mesh):
+    """`shard_evaluate` for a mesh over several processes' devices (it calls this).
+
+    The rows are split with ``shard_map``: every device evaluates its slice of ``x``
+    (``batched_fn`` on ``n / n_devices`` rows, as in the single-process sharded run) and the
+    outputs are all-gathered, so inputs and outputs are replicated on every device of every
+    process. Nothing around the call (e.g. the PSO state inside ``pso.minimize``'s step)
+    inherits a split over processes, and every process can read every result
+    (``np.asarray``); host inputs are placed by each process from its own copy, and the only
+    traffic is the all-gather of the outputs.
+
+    Args:
+      batched_fn: ``batched_fn(x, *args) -> out``, every leaf of ``out`` with leading size n.
+      mesh: a 1-D mesh with axis ``"particles"`` over several processes' devices.
+
+    Returns:
+      ``evaluate(x, *args)``, callable eagerly (host data: the same on every process) or
+      inside ``jit``; ``evaluate.mesh`` is ``mesh``.
+    """
+    n_devices = mesh.devices.size
+    replicated = NamedSharding(mesh, PartitionSpec())
+
+    def body(x, *args):
+        rows = jax.tree.leaves(x)[0].shape[0] // n_devices
+        start = jax.lax.axis_index(AXIS) * rows
+        mine = jax.tree.map(lambda a: jax.lax.dynamic_slice_in_dim(a, start, rows, 0), x)
+        out = batched_fn(mine, *args)
+        return jax.tree.map(lambda o: jax.lax.all_gather(o, AXIS, tiled=True), out)
+
+    mapped = jax.jit(
+        jax.shard_map(
+            body, mesh=mesh, in_specs=PartitionSpec(), out_specs=PartitionSpec(), check_vma=False
+        )
+    )
+
+    def place(tree):
+        def put(a):
+            if isinstance(a, jax.core.Tracer):
+                return jax.lax.with_sharding_constraint(a, replicated)
+            if isinstance(a, np.ndarray | np.generic):
+                # Host data, the same on every process: each places its own copy, no traffic.
+                return jax.make_array_from_process_local_data(replicated, a, a.shape)
+            if isinstance(a, jax.Array) and a.is_fully_addressable and a.committed:
+                return jax.make_array_from_process_local_data(replicated, np.asarray(a), a.shape)
+            return a  # Python scalars and uncommitted arrays: jit places them (weak types kept)
+
+        return jax.tree.map(put, tree)
+
+    def pad(x):  # to LANES rows per device, as in the one-process run
+        n_padded = padded_size(leading_rows(x), n_devices, LANES)
+        return jax.tree.map(lambda a: pad_rows(a, n_padded), x)
+
+    @functools.wraps(batched_fn)
+    def evaluate(x, *args):
+        n = leading_rows(x)
+        out = mapped(place(pad(x)), *place(args))
+        n_padded = padded_size(n, n_devices, LANES)
+        return out if n == n_padded else jax.tree.map(lambda o: o[:n], out)
+
+    def compile(x, *args) -> None:
+        """Compiles the program ``evaluate(x, *args)`` will run (no evaluation)."""
+        mapped.lower(place(pad(x)), *place(args)).compile()
+
+    evaluate.compile = compile
+    evaluate.mesh = mesh
     return evaluate

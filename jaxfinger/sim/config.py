@@ -17,9 +17,8 @@ import math
 import jax
 import numpy as np
 
-from ..dynamics import integrators, plants, stability, tendons
+from ..dynamics import integrators, models, plants, stability, tendons
 from ..dynamics.plants import Plant
-from ..dynamics.tendons import TendonPlant
 
 __all__ = ["MODELS", "SimConfig", "is_concrete"]
 
@@ -120,9 +119,9 @@ class SimConfig:
         """
         if not plant_list:
             raise ValueError("resolve needs at least one plant")
-        if all(isinstance(p, TendonPlant) for p in plant_list):
+        if all(models.is_tendon(p) for p in plant_list):
             return tendons.resolve_config(self, *plant_list)
-        if any(not isinstance(p, Plant) for p in plant_list):
+        if any(not models.is_joint(p) for p in plant_list):
             raise ValueError(
                 "resolve takes plants of one model: all flexible-joint (jf.plants.*) or all "
                 "tendon-space (jf.tendons.*), got "

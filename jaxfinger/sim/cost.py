@@ -29,10 +29,11 @@ from ..dynamics import plants
 from ..dynamics.plants import Plant
 from . import scenarios
 from .config import SimConfig, is_concrete
+from .loop import chunked_scan
 from .metrics import window_mask
 from .objective import CostTerms, Objective
 from .rollout import config_of
-from .scan import chunked_scan, closed_loop
+from .scan import closed_loop
 from .scenarios import Scenario
 
 __all__ = ["BoundCost", "cost_terms", "make_cost"]

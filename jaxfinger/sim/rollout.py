@@ -18,12 +18,13 @@ import jax
 import jax.numpy as jnp
 
 from ..controllers.base import Controller
-from ..dynamics import models, tendons
+from ..dynamics import models
 from ..dynamics.plants import Plant
-from . import scenarios
+from . import scenarios, tendon_rollout
 from .batch import stack
 from .config import SimConfig, is_concrete
-from .scan import cast_inputs, chunked_scan, closed_loop
+from .loop import cast_inputs, chunked_scan
+from .scan import closed_loop
 from .scenarios import Scenario
 from .trajectory import Trajectory
 
@@ -54,9 +55,7 @@ def run(plant: Plant, controller: Controller, gains, scenario: Scenario, config:
     Returns:
       `Trajectory` with time-leading arrays `(n_steps, ...)`.
     """
-    if isinstance(plant, tendons.TendonPlant):  # tendon-space plant: its own closed loop
-        from . import tendon_rollout
-
+    if models.is_tendon(plant):  # tendon-space plant: its own closed loop
         return tendon_rollout.run(plant, controller, gains, scenario, config)
     if not config.resolved:
         raise ValueError("run needs a resolved SimConfig: use config.resolve(plant)")
@@ -109,9 +108,7 @@ def simulate(
     Returns:
       `Trajectory` with time-leading arrays.
     """
-    if isinstance(plant, tendons.TendonPlant):  # tendon-space plant: its own closed loop
-        from . import tendon_rollout
-
+    if models.is_tendon(plant):  # tendon-space plant: its own closed loop
         return tendon_rollout.simulate(
             plant, controller, gains, scenario, config, jit=jit, **settings
         )

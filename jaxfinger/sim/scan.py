@@ -7,6 +7,9 @@ with the disturbance evaluated at the start of each substep and held over it. Th
 
 A rollout that blows up (non-finite state, `|q| > 100 rad`, `|q'| > 1e4 rad/s`) is flagged: the
 state is frozen at its last finite value, `diverged` is set and `t_diverged` records when.
+
+This is the flexible-joint plant's loop; `closed_loop` hands a tendon plant to
+`jaxfinger.sim.tendon_rollout`. What both loops share is in `jaxfinger.sim.loop`.
 """
 
 from __future__ import annotations
@@ -16,17 +19,33 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..controllers.base import Controller, Nominal, Observation
-from ..dynamics import integrators, plants
+from ..controllers.base import Controller, Observation
+from ..dynamics import models, plants
 from ..dynamics.plants import PlantState
-from ..dynamics.tendons import TendonPlant
-from . import scenarios
+from . import scenarios, tendon_rollout
 from .config import SimConfig
+from .loop import (
+    CHUNK,
+    Q_LIMIT,
+    QD_LIMIT,
+    LoopSetup,
+    all_finite,
+    as_dtype,
+    cast_inputs,
+    chunked_scan,
+    freeze,
+    initial_observation,
+    loop_setup,
+)
 from .scenarios import Scenario
 
+# The loop kit (`jaxfinger.sim.loop`) is re-exported: callers and benchmarks read it from here.
 __all__ = [
+    "CHUNK",
     "Carry",
     "LoopSetup",
+    "QD_LIMIT",
+    "Q_LIMIT",
     "StepRecord",
     "all_finite",
     "as_dtype",
@@ -37,9 +56,6 @@ __all__ = [
     "initial_observation",
     "loop_setup",
 ]
-
-Q_LIMIT = 100.0  # rad: a finger past this has left any physical regime
-QD_LIMIT = 1e4  # rad/s
 
 
 class Carry(NamedTuple):
@@ -64,65 +80,6 @@ class StepRecord(NamedTuple):
     s: jax.Array
 
 
-def _broadcast(x, n, dtype):
-    return jnp.broadcast_to(jnp.asarray(x, dtype), (n,))
-
-
-class LoopSetup(NamedTuple):
-    """What the closed loops of both plant models share, built once per rollout."""
-
-    nominal: Nominal  # the controllers' model: jbar (n,), torque limit (n,), dt
-    ref: object  # reference pytree, leaves (n,)
-    dist: object  # disturbance pytree, leaves (n,)
-    noise: jax.Array  # held noise samples (`scenarios.noise_samples`)
-    h: float  # s, substep dt / substeps
-    step_fn: object  # the integrator's step (`integrators.get`)
-    q0: jax.Array  # (n,) rad, initial link angle q_r(0) - e0
-    qd0: jax.Array  # (n,) rad/s
-    ref0: tuple  # (q_r, q_r', q_r'') at t = 0
-
-
-def loop_setup(plant, n: int, dtype, scen: Scenario, cfg: SimConfig) -> LoopSetup:
-    """The nominal model, signals, noise and initial link state of a rollout of `plant`.
-
-    `plant` is either model: its `jbar` and `torque_limit` are the controllers' nominal model.
-    `scen` must already be cast (`cast_inputs`).
-    """
-    nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, dtype))
-    ref = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.reference)
-    dist = jax.tree_util.tree_map(lambda x: _broadcast(x, n, dtype), scen.disturbance)
-    key = jax.random.PRNGKey(0) if scen.key is None else scen.key
-    noise = scenarios.noise_samples(dist, key, cfg.n_steps, n, dtype)
-    ref0 = scenarios.reference_at(ref, jnp.zeros((), dtype))
-    q0 = ref0[0] - _broadcast(scen.initial_error, n, dtype)
-    qd0 = ref0[1] - _broadcast(scen.initial_velocity_error, n, dtype)
-    h = cfg.dt / cfg.substeps
-    return LoopSetup(nominal, ref, dist, noise, h, integrators.get(cfg.integrator), q0, qd0, ref0)
-
-
-def initial_observation(setup: LoopSetup, q, qd) -> Observation:
-    """The controller's observation at `t = 0` of the initial state `(q, q')`."""
-    return Observation(jnp.zeros((), q.dtype), q, qd, *setup.ref0)
-
-
-def freeze(diverged, t_diverged, bad, t_next, new, old):
-    """Divergence bookkeeping of one control step: `(diverged, t_diverged, kept)`.
-
-    Once `bad` (a blown-up new state) has happened, `kept` is `old` forever (the last finite
-    state) and `t_diverged` records `t_next`, the end of the step that failed. `new`, `old`:
-    matching pytrees (plant and controller state).
-    """
-    now = diverged | bad
-    t_div = jnp.where(bad & ~diverged, t_next, t_diverged)
-    kept = jax.tree_util.tree_map(lambda a, b: jnp.where(now, b, a), new, old)
-    return now, t_div, kept
-
-
-def all_finite(tree) -> jax.Array:
-    """() bool: every entry of every leaf is finite."""
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)]))
-
-
 def closed_loop(plant, controller: Controller, gains, scen: Scenario, cfg: SimConfig):
     """The initial carry, the scan body `body(carry, k) -> (carry, record)` and the dtype.
 
@@ -137,9 +94,7 @@ def closed_loop(plant, controller: Controller, gains, scen: Scenario, cfg: SimCo
       scen: the scenario (traced).
       cfg: a resolved `SimConfig` (static).
     """
-    if isinstance(plant, TendonPlant):
-        from . import tendon_rollout
-
+    if models.is_tendon(plant):
         return tendon_rollout.closed_loop(plant, controller, gains, scen, cfg)
     n = plants.n_joints(plant)
     dtype = jnp.result_type(plant.jbar)
@@ -206,51 +161,3 @@ def closed_loop(plant, controller: Controller, gains, scen: Scenario, cfg: SimCo
         return Carry(kept_ps, kept_ctrl, diverged, t_div), record
 
     return carry0, body, dtype
-
-
-#: Steps per inner loop of :func:`chunked_scan`.
-CHUNK = 256
-
-
-def chunked_scan(body, carry0, n_steps: int):
-    """`lax.scan(body, carry0, arange(n_steps, int32))` as an outer scan over chunks of `CHUNK`
-    steps (and a scan of the remainder).
-
-    The same steps in the same order, so the same numbers (a float64 trajectory is bitwise that
-    of the flat scan); only the loop nesting differs. Under jaxfinger's XLA defaults
-    (`jaxfinger.runtime`: multi-output fusion with the small-loop threshold) XLA:CPU copies a
-    loop's whole stacked output, or reverse mode's stacked residuals, on every iteration: a
-    flat recorded rollout was quadratic in its length (60 s: 17 s instead of 0.2 s) and a
-    one-rollout `jax.grad` took 80x its forward pass. Nested loops keep each copy short.
-
-    Returns:
-      `(final carry, ys)` with `ys` stacked over all `n_steps` steps, as `lax.scan` returns.
-    """
-    n_chunks, rest = divmod(n_steps, CHUNK)
-    ks = jnp.arange(n_steps, dtype=jnp.int32)
-    carry, parts = carry0, []
-    if n_chunks:
-
-        def chunk(c, k_block):
-            return jax.lax.scan(body, c, k_block)
-
-        blocks = ks[: n_chunks * CHUNK].reshape(n_chunks, CHUNK)
-        carry, ys = jax.lax.scan(chunk, carry, blocks)
-        parts.append(jax.tree.map(lambda a: a.reshape(n_chunks * CHUNK, *a.shape[2:]), ys))
-    if rest or not n_chunks:
-        carry, ys = jax.lax.scan(body, carry, ks[n_chunks * CHUNK :])
-        parts.append(ys)
-    if len(parts) == 1:
-        return carry, parts[0]
-    return carry, jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
-
-
-def cast_inputs(gains, scen: Scenario, dtype):
-    """Gains and every scenario number as strongly typed `dtype` arrays; the key stays uint32."""
-    data = {k: v for k, v in scen._asdict().items() if k != "key"}
-    return as_dtype(gains, dtype), scen._replace(**as_dtype(data, dtype))
-
-
-def as_dtype(tree, dtype):
-    """Every leaf as a (strongly typed) array of `dtype`; `None` leaves stay `None`."""
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=dtype), tree)

@@ -29,8 +29,8 @@ from ..dynamics import contact, integrators, limits, plants, tendons
 from ..dynamics.tendons import TendonPlant, TendonState
 from . import scenarios
 from .config import SimConfig, is_concrete
+from .loop import all_finite, cast_inputs, chunked_scan, freeze, initial_observation, loop_setup
 from .metrics import window_mask
-from .scan import all_finite, cast_inputs, chunked_scan, freeze, initial_observation, loop_setup
 from .scenarios import Scenario
 
 __all__ = [
@@ -45,7 +45,7 @@ __all__ = [
     "simulate",
 ]
 
-QD_LIMIT = 1e4  # rad/s, as jaxfinger.sim.scan
+QD_LIMIT = 1e4  # rad/s, as jaxfinger.sim.loop
 
 
 class TendonTrajectory(NamedTuple):
