@@ -21,11 +21,6 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 API = DOCS / "api"
 
-#: Pages being rewritten elsewhere that still cite issue numbers; each must still need its
-#: exemption (test below), so the entry goes when the page is clean.
-PENDING_REWRITE: set[str] = set()
-
-
 def _render_module():
     spec = importlib.util.spec_from_file_location("render_readme", DOCS / "render_readme.py")
     module = importlib.util.module_from_spec(spec)
@@ -180,18 +175,10 @@ def _pages():
 def test_no_page_cites_an_issue_number_or_a_file_outside_the_repository():
     found = []
     for page in _pages():
-        if page.name in PENDING_REWRITE and page.parent == DOCS:
-            continue
         for lineno, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
             if _UNFOLLOWABLE.search(line):
                 found.append(f"{page.relative_to(ROOT)}:{lineno}: {line.strip()}")
     assert not found, "\n".join(found)
-
-
-@pytest.mark.parametrize("name", sorted(PENDING_REWRITE))
-def test_an_exempted_page_still_needs_its_exemption(name):
-    text = (DOCS / name).read_text(encoding="utf-8")
-    assert _UNFOLLOWABLE.search(text), f"docs/{name} is clean: remove it from PENDING_REWRITE"
 
 
 def test_the_site_navigation_lists_every_guide_and_only_pages_that_exist():

@@ -17,7 +17,7 @@ from .run_control import RunControl
 from .seeds import DEFAULT_HOLDOUT, Seeds
 from .stages import DEFAULT_FINALISTS, PSO, Auto, Autodiff, Refine, Smoothed
 
-__all__ = ["tune_keywords"]
+__all__ = ["OPTIONS", "legacy_parts"]
 
 _GRADIENTS = {"auto": Auto, "autodiff": Autodiff, "smoothed": Smoothed}
 
@@ -35,8 +35,8 @@ OPTIONS = dict(
 )  # fmt: skip
 
 
-def tune_keywords(plant, controller, scenario_or_batch, *, key, **options):
-    """`tune` in the 0.1 keyword form, mapped onto the parts (module docstring); warns."""
+def legacy_parts(plant, controller, scenario_or_batch, **options) -> tuple:
+    """`(problem, stages, seeds, run)` of `tune`'s 0.1 keyword form (module docstring); warns."""
     warnings.warn(
         "tune(plant, controller, scenario, key=..., **options) is deprecated; use "
         "tune(jf.Problem(plant, controller, scenario, config=..., aggregate=...), "
@@ -87,6 +87,4 @@ def tune_keywords(plant, controller, scenario_or_batch, *, key, **options):
         callback=o["callback"],
         sharded=o["sharded"],
     )
-    from .tuning import tune
-
-    return tune(problem, tuple(stages), seeds, key=key, run=run)
+    return problem, tuple(stages), seeds, run

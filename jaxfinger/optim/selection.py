@@ -20,6 +20,7 @@ from ..sim.batch import batch_size
 from . import holdout as holdout_lib
 from .result import Costs, TuneResult
 from .robust import aggregate_costs
+from .run_fingerprint import run_fingerprint
 from .space import from_gains, on_faces
 from .stage_base import _key_list, _sort_key
 from .stages import PSO, Refine
@@ -89,8 +90,6 @@ def finish(problem, stages, reports, training, hold_b, settings, seeds, key, n_d
     res_settings = _run_settings(problem, stages, reports, training, settings, seeds, key)
     res_settings.update({"sharded": n_devices > 1, "n_devices": n_devices})
     fp_settings = {s.name: settings[s.name] for s in stages}
-    from .tuning import run_fingerprint
-
     res = TuneResult(
         gains=gains,
         cost=Costs(

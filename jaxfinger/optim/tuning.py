@@ -29,10 +29,10 @@ import numpy as np
 
 from .. import controllers as controllers_lib
 from ..controllers.base import Controller
-from ..io import fingerprint as fingerprint_lib
 from ..sim.batch import batch_size
 from .aggregates import CVaR, Mean, Worst
 from .fitness import Evaluator, Fitness, TuningData, make_objective
+from .legacy import legacy_parts
 from .problem import Problem
 from .result import Costs, TuneResult
 from .robust import (
@@ -44,7 +44,9 @@ from .robust import (
     robust_batch,
 )
 from .run_control import RunControl
+from .run_fingerprint import run_fingerprint
 from .seeds import DEFAULT_HOLDOUT, DEFAULT_TRAIN, DEFAULT_VALIDATION, Seeds
+from .selection import finish
 from .space import (
     SearchSpace,
     as_float_gains,
@@ -135,37 +137,6 @@ def boundary_layer_gains(controller: Controller | str = "ndo_nftsm", phi: float 
     return gains
 
 
-def run_fingerprint(training: Evaluator, stage_settings: Mapping[str, dict]) -> dict:
-    """`{component: digest}` of what defines a tuning run up to a stage (`jf.io.fingerprint`).
-
-    Components: `plant` (nominal), `batch` (true plants and scenarios), `objective` (kind,
-    weights, window, aggregate, alpha), `config` (the resolved SimConfig), `controller` (name,
-    which encodes its options, default gains, bounds), `space`, `base_gains`, `version`
-    (jaxfinger), and one per stage run so far (`pso`: swarm size, iterations, params, bounds,
-    key, start; `refine`: steps, rate, optimizer, gradient, smoothing, validation seeds).
-    """
-    from .. import __version__
-
-    fit, data = training.fitness, training.data
-    ctrl = fit.controller
-    parts = dict(
-        plant=training.plant,
-        batch=data.batch,
-        objective={**fit.objective.as_dict(), "aggregate": fit.aggregate, "alpha": fit.alpha},
-        config=fit.config.as_dict(),
-        controller={
-            "name": ctrl.name,
-            "default_gains": controllers_lib.gains_to_dict(ctrl.default_gains),
-            "bounds": {k: list(b) for k, b in ctrl.bounds.items()},
-        },
-        space=training.space.as_dict(),
-        base_gains=data.base_gains,
-        **stage_settings,
-        version=__version__,
-    )
-    return fingerprint_lib.of(**parts)
-
-
 @functools.cache
 def _sharded_swarm(fitness: Fitness, n_devices: int) -> Callable:
     """`evaluate(x, data)` of a swarm split over the first `n_devices` devices (one wrapper per
@@ -244,10 +215,9 @@ def tune(
     Returns:
       `TuneResult`: the gains, `cost` (`Costs`), per-stage reports in `stages`, `save(out)`.
     """
-    if not isinstance(problem, Problem):
-        from .legacy import tune_keywords
-
-        return tune_keywords(problem, stages, seeds, key=key, **legacy)
+    if not isinstance(problem, Problem):  # the 0.1 keyword form: map it onto the parts
+        problem, stages, seeds, run = legacy_parts(problem, stages, seeds, **legacy)
+        legacy = {}
     if legacy:
         raise TypeError(
             f"tune(problem, ...) takes stages, seeds, key and run; got {sorted(legacy)} (options "
@@ -285,8 +255,6 @@ def tune(
             run.phase("tune: refinement (compiling the gradient; choosing the gradient estimate)")
         reports[stage.name] = run_stage(stage, ctx, gains)
         gains = reports[stage.name].gains
-    from .selection import finish
-
     return finish(
         problem, stages, reports, training, hold_b, settings, seeds, key, n_devices, run, t0
     )
