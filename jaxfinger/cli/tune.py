@@ -174,6 +174,7 @@ def _parts(args):
                 box=args.parametrization,
                 learning_rate=args.learning_rate,
                 smoothing=smoothing,
+                when=args.refine_when,
             )
         )
     validation = args.validation_seeds

@@ -124,6 +124,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "start (cosine >= 0.5), else smoothed; the choice is reported (default auto)",
     )
     p.add_argument(
+        "--refine-when",
+        default="auto",
+        choices=("auto", "always"),
+        help="refinement: auto skips it, saying why, when PSO's finalists already agree within "
+        "the validation noise floor (docs/tuning.md, 'When refinement pays'); always refines "
+        "(the behaviour before this option) (default auto)",
+    )
+    p.add_argument(
         "--parametrization",
         default="box",
         choices=("box", "logit"),
