@@ -188,7 +188,7 @@ def _run(args, out: str, parts, written: list[str]) -> int:
     import jax
 
     from .. import paper
-    from ..optim.result_files import _pm, faces
+    from ..optim.result_files import cost_pm, faces
     from ..optim.run_control import RunControl
     from ..optim.tuning import tune
 
@@ -237,7 +237,8 @@ def _run(args, out: str, parts, written: list[str]) -> int:
     if res.holdout:
         print(
             f"held-out cost ({res.n_holdout} scenario(s), seeds never used in tuning): "
-            f"{_pm(res.holdout['table1'])} (Table 1) -> {_pm(res.holdout['final'])} (result)"
+            f"{cost_pm(res.holdout['table1'])} (Table 1) -> "
+            f"{cost_pm(res.holdout['final'])} (result)"
         )
     if res.on_face:
         print(f"on a face of the search box: {faces(res)} (widen the range and tune again)")

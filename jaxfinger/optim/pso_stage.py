@@ -10,7 +10,7 @@ import numpy as np
 from . import pso as pso_lib
 from .fitness import Evaluator
 from .space import from_gains, to_gains, to_user
-from .stage_base import StageContext, StageReport, _key_list, _positive_int, _sort_key
+from .stage_base import StageContext, StageReport, check_count, key_list, sort_key
 
 __all__ = ["DEFAULT_FINALISTS", "DEFAULT_PSO_PARAMS", "PSO"]
 
@@ -46,9 +46,9 @@ class PSO:
     name = "pso"
 
     def __post_init__(self):
-        _positive_int("PSO", "n_particles", self.n_particles)
-        _positive_int("PSO", "n_iterations", self.n_iterations)
-        _positive_int("PSO", "finalists", self.finalists, 0)
+        check_count("PSO", "n_particles", self.n_particles)
+        check_count("PSO", "n_iterations", self.n_iterations)
+        check_count("PSO", "finalists", self.finalists, 0)
         pso_lib._check_bounds_mode(self.bounds)
         if self.params is not None:
             pso_lib._check_params(self.params)
@@ -73,7 +73,7 @@ class PSO:
             "n_iterations": self.n_iterations,
             "params": {k: float(v) for k, v in self.pso_params._asdict().items()},
             "bounds": self.bounds,
-            "key": _key_list(key),
+            "key": key_list(key),
             "x0": None if x0 is None else x0.tolist(),
         }
 
@@ -108,7 +108,7 @@ class PSO:
                 f"tune: judging up to {self.finalists} PSO finalists and the start alone in float64"
             )
             cands = _finalists(ctx.training, res, gains_pso, start, self.finalists)
-            best = min(range(len(cands)), key=lambda i: _sort_key(cands[i]["cost_x64"]))
+            best = min(range(len(cands)), key=lambda i: sort_key(cands[i]["cost_x64"]))
             gains, selected = cands[best]["gains"], cands[best]["label"]
             finalists = tuple({k: c[k] for k in ("label", "x", "cost_x64")} for c in cands)
         n_eval = res.n_iterations_run * self.n_particles

@@ -15,7 +15,7 @@ import numpy as np
 from . import holdout as holdout_lib
 from .fitness import Evaluator
 from .space import to_gains
-from .stage_base import StageContext, StageReport, _positive_int
+from .stage_base import StageContext, StageReport, check_count
 
 __all__ = [
     "Auto",
@@ -78,7 +78,7 @@ def _gradient_options(g) -> None:
     ):
         raise ValueError(f"{type(g).__name__}: scale must be a number > 0, got {g.scale!r}")
     if g.n_pairs is not None:
-        _positive_int(type(g).__name__, "n_pairs", g.n_pairs)
+        check_count(type(g).__name__, "n_pairs", g.n_pairs)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,7 +139,7 @@ class Refine:
             raise TypeError(
                 "Refine: gradient must be jf.Auto(), jf.Autodiff() or jf.Smoothed(scale, n_pairs)"
             )
-        _positive_int("Refine", "n_steps", self.n_steps)
+        check_count("Refine", "n_steps", self.n_steps)
         if self.when not in ("auto", "always"):
             raise ValueError(f"Refine: when must be 'auto' or 'always', got {self.when!r}")
         if self.box not in refine_lib.PARAMETRIZATIONS:

@@ -61,7 +61,7 @@ def _fmt(x) -> str:
     return "diverged" if x is None or not np.isfinite(x) else f"{x:.4g}"
 
 
-def _pm(entry) -> str:
+def cost_pm(entry) -> str:
     """`cost ± se` of a held-out entry (`{"cost", "se"}`), or "-" when absent."""
     if not entry or entry.get("cost") is None:
         return "-"
@@ -123,8 +123,8 @@ def short_summary(res) -> str:
     if res.holdout:
         h = res.holdout
         lines.append(
-            f"| held-out cost | {_pm(h.get('table1'))} | {_pm(h.get('start'))} | "
-            f"{_pm(h.get('final'))} |"
+            f"| held-out cost | {cost_pm(h.get('table1'))} | {cost_pm(h.get('start'))} | "
+            f"{cost_pm(h.get('final'))} |"
         )
     x = np.asarray(from_gains(res.space, res.gains), dtype=float)
     lines += [
@@ -162,7 +162,7 @@ def _summary(res, table, labels, wall) -> str:
     for label, row in table.items():
         held = {"cost": row["holdout"], "se": row["holdout_se"]}
         lines.append(
-            f"| {label} | {_fmt(row['cost'])} | {_fmt(row['cost_x64'])} | {_pm(held)} | "
+            f"| {label} | {_fmt(row['cost'])} | {_fmt(row['cost_x64'])} | {cost_pm(held)} | "
             f"{_fmt(row['mse'])} | {_fmt(row['mae'])} | {_fmt(row['chattering_index'])} |"
         )
     if res.on_face:

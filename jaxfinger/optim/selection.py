@@ -22,7 +22,7 @@ from .result import Costs, TuneResult
 from .robust import aggregate_costs
 from .run_fingerprint import run_fingerprint
 from .space import from_gains, on_faces
-from .stage_base import _key_list, _sort_key
+from .stage_base import key_list, sort_key
 from .stages import PSO, Refine
 
 __all__ = ["finish"]
@@ -64,7 +64,7 @@ def finish(problem, stages, reports, training, hold_b, settings, seeds, key, n_d
     candidates = () if pso_stage is None else reports[pso_stage.name].details["finalists"]
     if n_final > 0:
         by_label = {c["label"]: c["cost_x64"] for c in candidates}
-        if selected == "start" and _sort_key(by_label["pso"]) > _sort_key(by_label["start"]):
+        if selected == "start" and sort_key(by_label["pso"]) > sort_key(by_label["start"]):
             warnings.warn(
                 f"tune: the tuned gains (float64 cost {by_label['pso']:.6g}) are no better than "
                 f"the starting gains (float64 cost {by_label['start']:.6g}); returning the "
@@ -149,7 +149,7 @@ def _run_settings(problem, stages, reports, training, settings, seeds, key) -> d
         "controller": problem.controller.name,
         "space": training.space.as_dict(),
         "stages": [s.name for s in stages],
-        "key": _key_list(key),
+        "key": key_list(key),
         "base_gains": controllers_lib.gains_to_dict(problem.base_gains),
         "jax_enable_x64": bool(jax.config.jax_enable_x64),
         **training.settings(),

@@ -17,7 +17,7 @@ from . import driver
 from .fitness import Evaluator
 from .space import from_gains, on_faces, to_gains
 
-__all__ = ["StageContext", "StageReport", "run_stage"]
+__all__ = ["StageContext", "StageReport", "check_count", "key_list", "run_stage", "sort_key"]
 
 
 class StageContext(NamedTuple):
@@ -56,7 +56,7 @@ class StageReport:
       message: what it did and why, in words.
       candidates: `{label: gains}` reported on the held-out seeds (e.g. "pso", "finalist").
       result: the raw result (`jf.pso.PSOResult`, `jf.refine.RefineResult`, a user state).
-      details: JSON-ready facts (gradient chosen, agreement, noise floor, box faces, ...).
+      details: facts (gradient chosen, agreement, noise floor, finalists, box faces, ...).
     """
 
     name: str
@@ -68,18 +68,18 @@ class StageReport:
     details: dict = dataclasses.field(default_factory=dict)
 
 
-def _key_list(key) -> list[int]:
+def key_list(key) -> list[int]:
     if jnp.issubdtype(jnp.asarray(key).dtype, jax.dtypes.prng_key):
         key = jax.random.key_data(key)
     return [int(v) for v in np.asarray(key).ravel()]
 
 
-def _sort_key(cost: float) -> float:
+def sort_key(cost: float) -> float:
     """NaN sorts last (a failed rollout is never a good one)."""
     return float("inf") if not np.isfinite(cost) else float(cost)
 
 
-def _positive_int(stage: str, name: str, value, minimum: int = 1) -> None:
+def check_count(stage: str, name: str, value, minimum: int = 1) -> None:
     if isinstance(value, bool) or not (isinstance(value, int | np.integer) and value >= minimum):
         raise ValueError(f"{stage}: {name} must be an integer >= {minimum}, got {value!r}")
 
@@ -126,7 +126,7 @@ def run_stage(stage, ctx: StageContext, start) -> StageReport:
     x = np.asarray(stage.best(ctx, holder["state"]), dtype=float)
     gains = to_gains(space, jnp.asarray(x), start)
     before, after = ctx.training.cost_of_x64(start), ctx.training.cost_of_x64(gains)
-    accepted = _sort_key(after) < _sort_key(before)
+    accepted = sort_key(after) < sort_key(before)
     message = (
         f"{stage.name}: {k} steps; training cost alone in float64 {before:.6g} -> {after:.6g}; "
         + ("accepted" if accepted else "not better than its start: the start is kept")
