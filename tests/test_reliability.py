@@ -737,7 +737,12 @@ def test_ctrl_c_at_any_moment_of_simulate_is_one_line_and_130(tmp_path, delay):
 
 def test_a_signal_inside_an_import_is_delivered_after_the_import(tmp_path, monkeypatch):
     """A KeyboardInterrupt raised while a C extension initialises aborts the process, so
-    `_Signals` defers a signal that lands inside an import until the import has finished."""
+    `_Signals` defers a signal that lands inside an import until the import has finished.
+
+    Deterministic under load and whoever started pytest: a run started in the background (`&`,
+    `nohup`) inherits SIGINT ignored, which `_Signals` rightly leaves alone, so the test installs
+    Python's own handler first (this was the flake: "DID NOT RAISE"); and it waits for the
+    deferred signal up to 60 s instead of a fixed 2 s sleep."""
     (tmp_path / "jf_slow_module.py").write_text(
         "import os, signal, time\n"
         "os.kill(os.getpid(), signal.SIGINT)\n"
@@ -747,13 +752,30 @@ def test_a_signal_inside_an_import_is_delivered_after_the_import(tmp_path, monke
         "DONE = True\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
-    with cli._Signals() as signals, pytest.raises(KeyboardInterrupt):
-        try:
-            import jf_slow_module  # noqa: F401
-        except KeyboardInterrupt:
-            pytest.fail("the signal was raised inside the import")
-        time.sleep(2.0)  # the deferred signal lands here
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with cli._Signals() as signals, pytest.raises(KeyboardInterrupt):
+            try:
+                import jf_slow_module  # noqa: F401
+            except KeyboardInterrupt:
+                pytest.fail("the signal was raised inside the import")
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline:  # the deferred signal lands here
+                time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert sys.modules.pop("jf_slow_module").DONE and signals.received == signal.SIGINT
+
+
+def test_signals_leave_an_inherited_ignored_sigint_alone():
+    """`nohup` / a background job starts us with SIGINT ignored: `_Signals` keeps it so."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with cli._Signals():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 # --- the README runs as pasted ------------------------------------------------------------------
