@@ -118,6 +118,7 @@ def apply_defaults(environ=None) -> dict:
         flags = flags.replace(inherited, "").strip()
         environ["XLA_FLAGS"] = flags
     added: list[str] = []
+    error = None
     if _opted_out(environ):
         applied, reason = False, f"turned off by {OPT_OUT_ENV}={environ[OPT_OUT_ENV]}"
     elif _backend_started():
@@ -136,19 +137,29 @@ def apply_defaults(environ=None) -> dict:
         if _BACKEND_FLAG not in flags:
             added.append(f"{_BACKEND_FLAG}={','.join(BACKEND_OPTIONS)}")
         if _DEVICE_FLAG not in flags:
-            added.append(f"{_DEVICE_FLAG}={default_host_devices(environ)}")
+            try:
+                added.append(f"{_DEVICE_FLAG}={default_host_devices(environ)}")
+            except ValueError as err:  # a bad JAXFINGER_HOST_DEVICES: one line, not a traceback
+                error = str(err)
+                _warn_once(f"jaxfinger: {error}; ignored (JAX's own device count is used)")
         if added:
             environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()
             environ[_ADDED_ENV] = " ".join(added)
         else:
             reason = "XLA_FLAGS already sets both options; left as given"
     _status = {
+        "error": error,
         "applied": applied,
         "reason": reason,
         "added_flags": added,
         "xla_flags": environ.get("XLA_FLAGS", ""),
     }
     return dict(_status)
+
+
+def _warn_once(message: str) -> None:
+    """One line on stderr (a `warnings.warn` would add the source line of `import jaxfinger`)."""
+    print(message, file=sys.stderr)
 
 
 def set_host_devices(n: int) -> bool:
@@ -174,8 +185,9 @@ def set_host_devices(n: int) -> bool:
 
 def status() -> dict:
     """What :func:`apply_defaults` did in this process: ``applied`` (bool), ``reason``,
-    ``added_flags`` (list of str) and the resulting ``xla_flags``, plus, once JAX has started,
-    the device count and platform."""
+    ``added_flags`` (list of str), the resulting ``xla_flags``, ``error`` (a bad
+    ``JAXFINGER_HOST_DEVICES``, ignored with one line on stderr, else None), plus, once JAX has
+    started, the device count and platform."""
     out = apply_defaults() if _status is None else dict(_status)
     if "jax" in sys.modules and _backend_started():
         jax = sys.modules["jax"]

@@ -520,3 +520,37 @@ def test_x64_applies_to_a_fresh_process(tmp_path):
     with np.load(out) as z:
         assert z["q"].dtype == np.float64
         assert _strict_json(str(z["provenance"]))["parameters"]["dtype"] == "float64"
+
+
+@pytest.mark.parametrize("t_final", ["1e9", "601", "0.4"])
+def test_reproduce_refuses_a_horizon_out_of_range_up_front_and_writes_nothing(
+    tmp_path, capsys, t_final
+):
+    out = tmp_path / "r"
+    assert cli.main(["reproduce", "--out", str(out), "--t-final", t_final]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "t_final must be in (0.5, 600] s" in err, err
+    assert not out.exists()  # no manifest.json left behind
+
+
+def test_a_binary_gains_file_is_named_as_damaged(tmp_path, capsys):
+    path = tmp_path / "gains.json"
+    path.write_bytes(b"\xff\xfe\x00\x01")
+    out = tmp_path / "a.npz"
+    assert cli.main(["simulate", "--gains", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"--gains file {path} is damaged or binary" in err, err
+    assert not out.exists()
+
+
+def test_cli_sweep_names_a_damaged_spec(tmp_path, capsys):
+    out = tmp_path / "s"
+    argv = ["sweep", "--quiet", "--t-final", "0.05", "--axis", "gains.K=1,2", "--out", str(out)]
+    assert cli.main(argv) == 0
+    capsys.readouterr()
+    (out / "spec.json").write_bytes(b"\xff\x00 not json")
+    before = sorted(os.listdir(out))
+    assert cli.main([*argv, "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "spec.json is damaged" in err, err
+    assert sorted(os.listdir(out)) == before

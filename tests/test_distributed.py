@@ -176,6 +176,12 @@ def test_settings_come_from_arguments_then_environment(monkeypatch):
         (["--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], "HOST:PORT"),
         (["--coordinator", "h:1", "--num-processes", "0", "--process-id", "0"],
          "--num-processes must be >= 1"),
+        # issue 25: the option names spelled once; the range before "missing"; a one-process
+        # run's timeout checked too
+        (["--coordinator", "h:1"], "missing: --num-processes, --process-id"),
+        (["--num-processes", "1", "--process-id", "3"],
+         "--process-id must be in [0, 0] (--num-processes 1), got 3"),
+        (["--heartbeat-timeout", "-5"], "--heartbeat-timeout must be in [1, 86400] s"),
     ],
 )  # fmt: skip
 def test_bad_process_settings_are_one_line_errors(tmp_path, capsys, extra, message):
@@ -183,6 +189,7 @@ def test_bad_process_settings_are_one_line_errors(tmp_path, capsys, extra, messa
     rc = main([*TUNE, "--out", str(out), *extra])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and err.count("\n") == 0 and message in err, err
+    assert "---" not in err
     assert not out.exists()  # nothing touched
 
 

@@ -388,3 +388,66 @@ def test_check_rejects_bad_parameters_by_name(field, value, message):
     plant = plants.finger()._replace(**{field: jnp.asarray(value)})
     with pytest.raises(ValueError, match=message):
         plants.check(plant)
+
+
+# --- issue 25: one checked entry for every plant that reaches a rollout ------------------------
+
+
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("link_inertia", math.inf, "plant.link_inertia must be finite and >= 0"),
+        ("length", math.inf, "plant.length must be finite and >= 0"),
+        ("torque_limit", math.inf, "plant.torque_limit must be finite and > 0"),
+        ("mass", math.inf, "plant.mass must be finite and > 0"),
+        ("com", math.inf, "plant.com must be finite"),
+        ("q_min", math.nan, "plant.q_min must be finite, or -inf / inf"),
+        ("q_max", math.nan, "plant.q_max must be finite, or -inf / inf"),
+        ("spring_rest", math.nan, "plant.spring_rest must be a finite angle"),
+        ("gravity", math.nan, r"plant.gravity must be a finite number \(m/s\^2\)"),
+        ("gravity", math.inf, r"plant.gravity must be a finite number"),
+        ("tendon_stiffness", math.nan, "plant.tendon_stiffness must be"),
+    ],
+)
+def test_inf_and_nan_fields_are_refused_by_name_before_the_eigenvalues(field, value, words):
+    import jaxfinger as jf
+
+    base = plants.finger3()
+    leaf = base.gravity if field == "gravity" else getattr(base, field)
+    bad = base._replace(**{field: jnp.full_like(leaf, value)})
+    for call in (
+        lambda: plants.check(bad),
+        lambda: jf.simulate(bad, "ndo_pid", t_final=0.01),  # the eigenvalue path comes later
+        lambda: jf.make_cost(bad, "ndo_pid", t_final=0.01),
+        lambda: jf.sweep(["gains.K=1,2"], "ndo_pid", plant=bad, config=jf.SimConfig(t_final=0.01)),
+    ):
+        with pytest.raises(ValueError, match=words) as info:
+            call()
+        assert "\n" not in str(info.value) and "infs or NaNs" not in str(info.value)
+
+
+def test_partly_infinite_stiffness_is_refused_and_the_rigid_preset_still_simulates():
+    base = plants.finger3()
+    mixed = base._replace(tendon_stiffness=base.tendon_stiffness.at[1].set(jnp.inf))
+    with pytest.raises(ValueError, match="or inf for every joint"):
+        plants.check(mixed)
+    liu = plants.get("liu")
+    assert plants.check(liu) is liu and plants.is_rigid(liu)
+    unlimited = base._replace(q_max=jnp.full(3, jnp.inf))  # no upper limit: allowed
+    assert plants.check(unlimited) is unlimited
+
+
+def test_tendon_plant_fields_must_be_finite():
+    import jaxfinger as jf
+
+    tp = jf.plants.get("finger_tendon")
+    for field in ("pulley_radius", "f_max", "tendon_stiffness"):
+        bad = tp._replace(**{field: jnp.full_like(getattr(tp, field), jnp.inf)})
+        with pytest.raises(ValueError, match=f"tendon plant {field} must be finite values"):
+            jf.tendons.check(bad)
+    bad = tp._replace(link=tp.link._replace(gravity=jnp.asarray(jnp.nan)))
+    with pytest.raises(ValueError, match="plant.gravity must be a finite number"):
+        jf.simulate(bad, "ndo_pid", t_final=0.01)
+    bad = tp._replace(link=tp.link._replace(q_max=jnp.full_like(tp.link.q_max, jnp.inf)))
+    with pytest.raises(ValueError, match="link.q_max must be finite"):
+        jf.tendons.check(bad)

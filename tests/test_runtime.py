@@ -86,16 +86,6 @@ def test_a_child_process_recomputes_the_defaults_its_parent_added():
     assert out == {"parent": CORES, "child": 3}
 
 
-def test_a_bad_device_count_is_a_one_line_error():
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS" and "JAXFINGER" not in k}
-    env.update(JAXFINGER_HOST_DEVICES="zero", PYTHONPATH=REPO_ROOT)
-    proc = subprocess.run(
-        [sys.executable, "-c", "import jaxfinger"], env=env, capture_output=True, text=True
-    )
-    assert proc.returncode != 0
-    assert "JAXFINGER_HOST_DEVICES must be an integer >= 1, got 'zero'" in proc.stderr
-
-
 def test_jax_started_first_gives_a_clear_warning_and_changes_nothing():
     out = run_python(STATUS.format(before="import jax; jax.numpy.zeros(1)"))
     assert out["applied"] is False and out["devices"] == 1
@@ -161,3 +151,22 @@ def test_results_with_and_without_the_defaults_agree_to_rounding():
         off = run_python(code, JAXFINGER_XLA_DEFAULTS="0")["costs"]
         for a, b in zip(on, off, strict=True):
             assert abs(a - b) <= rtol * abs(b), (ctrl, a, b)
+
+
+@pytest.mark.parametrize("value", ["abc", "zero", "0"])
+def test_a_bad_host_device_count_is_one_line_at_import_and_ignored(value):
+    """Not a traceback out of `import jaxfinger` (issue 25): one line naming the variable and
+    its range; the import goes on with JAX's own device count."""
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS",) and "JAXFINGER" not in k}
+    env.update(JAX_PLATFORMS="cpu", PYTHONPATH=REPO_ROOT, JAXFINGER_HOST_DEVICES=value)
+    code = "import jaxfinger as jf; print(jf.runtime.status()['error'])"
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=REPO_ROOT, capture_output=True, text=True,
+        timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f"jaxfinger: JAXFINGER_HOST_DEVICES must be an integer >= 1, got {value!r}; ignored "
+        "(JAX's own device count is used)"
+    ]
+    assert "JAXFINGER_HOST_DEVICES" in proc.stdout

@@ -387,3 +387,154 @@ def test_two_devices_give_the_table_of_one(small, tmp_path):
     with np.load(tmp_path / "two.npz") as two:
         np.testing.assert_allclose(two["mse"], small["mse"], rtol=1e-12)
         np.testing.assert_allclose(two["paper"], small["paper"], rtol=1e-12)
+
+
+# --- issue 25: refused up front, one line, nothing written ------------------------------------
+
+K_AXIS = ["gains.K=lin:10:100:2"]
+
+
+def _refused(exc, match, *args, out=None, **kwargs):
+    with pytest.raises(exc, match=match) as info:
+        jf.sweep(*args, out=out, **kwargs)
+    assert "\n" not in str(info.value)
+    if out is not None:
+        assert not os.path.exists(os.path.join(out, "spec.json"))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(seed=-1), r"seed must be an integer in \[0, 2\*\*32"),
+        (dict(sample="random", n=2.5), "n must be an integer >= 1"),
+        (dict(sample="random", n=0), "n must be an integer >= 1"),
+        (dict(resume=True), "resume=True needs out"),
+        (dict(out=""), "out must be a folder path"),
+        (dict(controllers=None), "controllers must be a name"),
+    ],
+)
+def test_bad_options_are_refused_naming_them(kwargs, match):
+    kwargs = {"controllers": "ndo_pid", "config": CFG, **kwargs}
+    _refused((ValueError, TypeError), match, K_AXIS, **kwargs)
+
+
+def test_none_and_non_numbers_as_axis_values_are_refused():
+    for values in ([None, 2.0], None, ["a", 1]):
+        with pytest.raises(ValueError, match="axis 'gains.K'"):
+            jf.sweep({"gains.K": values}, "ndo_pid", config=CFG)
+    with pytest.raises(ValueError, match="axes must be"):
+        jf.sweep(None, "ndo_pid", config=CFG)
+    with pytest.raises(ValueError, match="ndo_pid gain kp must be a number"):
+        jf.sweep(K_AXIS, "ndo_pid", gains={"ndo_pid": {"kp": None}}, config=CFG)
+
+
+def test_a_config_value_that_means_nothing_for_the_plant_is_an_error_not_instability():
+    tendon = jf.plants.get("finger_tendon")
+    for axes in (["config.model=rigid", "config.substeps=4"], ["config.model=rigid"]):
+        _refused(ValueError, "'rigid' has no meaning for a tendon plant", axes, "ndo_pid",
+                 plant=tendon, config=CFG)  # fmt: skip
+    _refused(ValueError, "config.model='rigid' has no meaning", K_AXIS, "ndo_pid", plant=tendon,
+             config=CFG.replace(model="rigid"))  # fmt: skip
+    liu = jf.plants.get("liu")
+    _refused(ValueError, "'flexible' needs a finite tendon_stiffness",
+             ["config.model=flexible,rigid"], "ndo_pid", plant=liu, config=CFG)  # fmt: skip
+
+
+def test_the_base_scenario_and_plant_are_checked_against_the_base_config(tmp_path):
+    noisy = jf.scenarios.gaussian_noise()
+    cfg = jf.SimConfig(t_final=0.06, dt=0.003)
+    _refused(ValueError, "noise_hold=0.1 s must be a whole multiple", K_AXIS, "ndo_pid",
+             scenario=noisy, config=cfg, out=str(tmp_path / "a"))  # fmt: skip
+    _refused(ValueError, "axis 'config.dt'.*whole multiple", ["config.dt=0.001,0.003"], "ndo_pid",
+             scenario=noisy, config=CFG)  # fmt: skip
+    negative = noisy._replace(disturbance=noisy.disturbance._replace(noise_std=-0.1))
+    _refused(ValueError, "noise_std must be >= 0", K_AXIS, "ndo_pid", scenario=negative,
+             config=CFG)  # fmt: skip
+    nan = noisy._replace(initial_error=float("nan"))
+    _refused(ValueError, "initial_error must be finite", K_AXIS, "ndo_pid", scenario=nan,
+             config=CFG)  # fmt: skip
+    bad = jf.plants.finger()._replace(link_inertia=jax.numpy.asarray([np.inf]))
+    _refused(ValueError, "plant.link_inertia must be finite", K_AXIS, "ndo_pid", plant=bad,
+             config=CFG)  # fmt: skip
+    # A hold that is a whole number of periods in float32 storage (0.1 s / 0.1 ms) is fine.
+    held = noisy._replace(disturbance=noisy.disturbance._replace(noise_hold=np.float32(0.1)))
+    jf.scenarios.check(held, 1e-4)
+
+
+def test_a_huge_grid_or_sample_is_refused_with_its_size_before_allocating():
+    axes = ["gains.K=lin:1:10:100000", "gains.k1=lin:1:10:100000"]
+    _refused(ValueError, "10,000,000,000 rows", axes, "ndo_nftsm", config=CFG)
+    _refused(ValueError, "200,000,000,000 rows", ["gains.K=lin:1:10:3"], ["ndo_nftsm", "ndo_pid"],
+             sample="random", n=10**11, config=CFG)  # fmt: skip
+
+
+def _other_command(folder, command):
+    from jaxfinger.io import manifest
+
+    os.makedirs(folder)
+    manifest.finish(folder, command, [])
+
+
+def test_results_folders_of_other_commands_and_foreign_tables_are_refused(tmp_path):
+    for command in ("tune", "reproduce"):
+        folder = tmp_path / command
+        _other_command(str(folder), command)
+        _refused(ValueError, f"results of `jaxfinger {command}`", K_AXIS, "ndo_pid", config=CFG,
+                 out=str(folder))  # fmt: skip
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "sweep.csv").write_text("mine\n")
+    _refused(ValueError, "holds sweep.csv but no spec.json", K_AXIS, "ndo_pid", config=CFG,
+             out=str(foreign))  # fmt: skip
+    assert (foreign / "sweep.csv").read_text() == "mine\n"
+    # A sweep's folder is then refused by tune (it knows its command).
+    from jaxfinger.io import manifest
+
+    out = tmp_path / "swept"
+    jf.sweep(K_AXIS, "ndo_pid", config=CFG, out=str(out))
+    assert manifest.read(out)["command"] == "sweep"
+    assert manifest.read(out)["status"] == "complete"
+    with pytest.raises(ValueError, match="results of `jaxfinger sweep`"):
+        manifest.claim(out, "tune")
+
+
+@pytest.mark.parametrize("content", [b"{not json", b"\xff\xfe\x00binary", b"[]", b""])
+def test_a_damaged_spec_is_named(tmp_path, content):
+    out = tmp_path / "run"
+    jf.sweep(K_AXIS, "ndo_pid", config=CFG, out=str(out))
+    (out / "spec.json").write_bytes(content)
+    with pytest.raises(ValueError, match=r"spec.json is damaged") as info:
+        jf.sweep(K_AXIS, "ndo_pid", config=CFG, out=str(out), resume=True)
+    assert "\n" not in str(info.value)
+
+
+def test_chunks_carry_their_rows_a_copied_chunk_is_refused_a_damaged_one_recomputed(tmp_path):
+    out = tmp_path / "run"
+    kwargs = dict(config=CFG, metrics=("mse",), chunk_size=2, out=str(out))
+    first = jf.sweep(GRID, "ndo_pid", **kwargs)
+    chunks = out / "chunks"
+    names = sorted(os.listdir(chunks))
+    assert len(names) == 3
+    original = (chunks / names[1]).read_bytes()
+    (chunks / names[1]).write_bytes((chunks / names[0]).read_bytes())  # copied over another
+    with pytest.raises(ValueError, match="holds other rows than its name says") as info:
+        jf.sweep(GRID, "ndo_pid", resume=True, **kwargs)
+    assert names[1] in str(info.value) and "\n" not in str(info.value)
+    for damage in (original[: len(original) // 2], b"", original[:100] + b"\x00" + original[101:]):
+        (chunks / names[1]).write_bytes(damage)
+        res = jf.sweep(GRID, "ndo_pid", resume=True, **kwargs)
+        np.testing.assert_array_equal(res["mse"], first["mse"])
+
+
+def test_cli_sweep_refuses_an_empty_out_and_a_liu_model_axis(tmp_path, capsys, monkeypatch):
+    from jaxfinger.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    base = ["sweep", "--quiet", "--t-final", str(T_FINAL), "--controller", "ndo_pid"]
+    assert main([*base, "--axis", "gains.K=1,2", "--out", ""]) == 2
+    assert "--out must be a folder path" in capsys.readouterr().err
+    argv = [*base, "--plant", "liu", "--axis", "config.model=flexible,rigid", "--out", "o"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "config.model='flexible'" in err and "infs or NaNs" not in err
+    assert os.listdir(tmp_path) == []

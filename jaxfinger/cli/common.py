@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 from typing import Any
 
@@ -188,6 +189,8 @@ def apply_distributed_options(args: Any) -> dict | None:
     from ..scale import distributed
 
     try:
+        if args.heartbeat_timeout is not None:  # checked in a one-process run too
+            distributed.check_timeout(args.heartbeat_timeout, "--heartbeat-timeout")
         wanted = distributed.settings(args.coordinator, args.num_processes, args.process_id)
         if wanted is None:
             return None
@@ -198,7 +201,7 @@ def apply_distributed_options(args: Any) -> dict | None:
             heartbeat_timeout=args.heartbeat_timeout,
         )
     except distributed.DistributedError as err:
-        raise CLIError(str(err).replace("num-processes", "--num-processes")) from None
+        raise CLIError(_option_names(str(err))) from None
     if hasattr(args, "sharded"):
         args.sharded = True
     if not distributed.is_writer():  # for the rest of the process, C++ libraries' lines too
@@ -207,6 +210,12 @@ def apply_distributed_options(args: Any) -> dict | None:
         os.dup2(devnull, sys.stdout.fileno())
         os.close(devnull)
     return layout
+
+
+def _option_names(message: str) -> str:
+    """`num-processes` and `process-id` in a message spelled as the options (once: a message
+    that already says `--num-processes` stays so)."""
+    return re.sub(r"(?<![-\w])(num-processes|process-id)\b", r"--\1", message)
 
 
 def _one_host_device_per_process() -> None:

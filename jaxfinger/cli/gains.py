@@ -43,6 +43,10 @@ def load_gains(spec: str, controller, n_joints: int | None = None) -> Any:
                 text = fh.read()
         except OSError as err:
             raise CLIError(f"cannot read --gains file {spec}: {err.strerror}") from None
+        except UnicodeDecodeError:
+            raise CLIError(
+                f"--gains file {spec} is damaged or binary (not UTF-8 JSON text)"
+            ) from None
     else:
         raise CLIError(f"--gains must be a JSON object or the path of a JSON file, got {spec!r}")
     try:

@@ -74,6 +74,8 @@ def run(args) -> int:
     """Run `jaxfinger sweep` for parsed arguments; returns the exit status."""
     if args.out is None:
         raise CLIError("sweep needs --out DIR")
+    if not args.out.strip():
+        raise CLIError(f"--out must be a folder path (not empty), got {args.out!r}")
     if not args.axis:
         raise CLIError("sweep needs at least one --axis NAME=SPEC")
     require_positive(args.t_final, "--t-final", "s")

@@ -52,7 +52,26 @@ def get(name: str, **options) -> Controller:
         raise ValueError(f"invalid options {options} for controller {name!r}: {err}") from None
 
 
+def as_controller(controller, name: str = "controller") -> Controller:
+    """`controller` itself, or the registry's controller of that name (`"ndo_nftsm"`).
+
+    Raises:
+      TypeError: naming `name` and what was expected, for anything else (e.g. a plant passed
+        where the controller goes).
+      ValueError: an unknown controller name (the valid names listed).
+    """
+    if isinstance(controller, str):
+        return get(controller)
+    if not isinstance(controller, Controller):
+        raise TypeError(
+            f"{name} must be a Controller or a registry name ({list(_FACTORIES)}), got "
+            f"{type(controller).__name__}"
+        )
+    return controller
+
+
 __all__ = [
+    "as_controller",
     "Bound",
     "ControlOutput",
     "Controller",

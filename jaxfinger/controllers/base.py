@@ -166,6 +166,11 @@ class Controller:
                 f"with fields {list(self.default_gains._fields)}, got {type(gains).__name__}"
             )
         for field, value in gains._asdict().items():
+            if not isinstance(value, jax.core.Tracer) and not _numeric(value):
+                raise TypeError(
+                    f"{self.name} gain {field} must be a number or one number per joint, got "
+                    f"{value!r}"
+                )
             shape = tuple(np.shape(value))
             if len(shape) > 1 or (n_joints is not None and shape not in ((), (n_joints,))):
                 expected = "() or (n_joints,)" if n_joints is None else f"() or ({n_joints},)"
@@ -187,6 +192,51 @@ class Controller:
                     f"{bound.describe()}"
                 )
         return gains
+
+    def valid(self, gains) -> jax.Array:
+        """() bool, traceable: no gain is NaN and each is inside its `bounds` (as `validate`).
+
+        Under `jit`/`vmap` a range cannot raise; the cost path (`jaxfinger.sim.cost`) uses this
+        to give out-of-range gains (e.g. a PSO particle with NFTSM `gamma = 3`) an `inf` cost.
+        """
+        ok = jnp.asarray(True)
+        for field, value in gains._asdict().items():
+            v = jnp.asarray(value)
+            good = ~jnp.isnan(v)
+            bound = self.bounds.get(field)
+            if bound is not None:
+                lo = v > bound.lower if bound.lower_open else v >= bound.lower
+                hi = v < bound.upper if bound.upper_open else v <= bound.upper
+                good = good & lo & hi
+            ok = ok & jnp.all(good)
+        return ok
+
+    def guard(self, gains) -> tuple[Any, jax.Array]:
+        """`(safe gains, valid)`: the gains where `valid(gains)`, else the defaults (traceable).
+
+        The first half of equinox's double-where: the rollout runs on valid gains only, so its
+        value and gradient stay finite; the caller masks the result (`where(valid, cost, inf)`).
+        Valid gains pass through bitwise unchanged.
+        """
+        valid = self.valid(gains)
+
+        def safe(g, d):
+            g = jnp.asarray(g)
+            d = jnp.asarray(d).astype(g.dtype)
+            if d.shape != g.shape:
+                d = jnp.broadcast_to(d.reshape(-1)[0], g.shape)
+            return jnp.where(valid, g, d)
+
+        fields = {k: safe(v, getattr(self.default_gains, k)) for k, v in gains._asdict().items()}
+        return type(gains)(**fields), valid
+
+
+def _numeric(value) -> bool:
+    """Whether `value` is a real number or an array of them (not a string, None, an object)."""
+    try:
+        return np.asarray(value).dtype.kind in "biuf"
+    except (TypeError, ValueError):
+        return False
 
 
 def gains_from_dict(controller: Controller, values: Mapping[str, Any]):

@@ -11,6 +11,7 @@ dispatch is on the Python type (static), never on traced values.
     models.with_nominal(plant, jbar)    # the controllers' nominal inertia replaced
     models.check(plant)                 # ValueError naming the first bad parameter
     models.field_path(tp, "mass")       # "link.mass": where a parameter lives in the pytree
+    models.as_plant("finger")           # a plant, or the preset a name gives
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from .tendons import TendonPlant
 
 __all__ = [
     "PLANT_TYPES",
+    "as_plant",
     "check",
     "field_path",
     "field_names",
@@ -103,3 +105,22 @@ def field_path(plant, field: str) -> str:
     if is_tendon(plant) and field not in TendonPlant._fields:
         return f"link.{field}"
     return field
+
+
+def as_plant(plant, name: str = "plant"):
+    """`plant` itself, or the preset it names (`"finger"`, `"finger_tendon"`, ...).
+
+    Raises:
+      TypeError: naming `name` and what was expected, for anything else (e.g. a controller
+        passed where the plant goes).
+      ValueError: an unknown preset name (the valid names listed).
+    """
+    if isinstance(plant, str):
+        return plants.get(plant)
+    if not is_plant(plant):
+        raise TypeError(
+            f"{name} must be a Plant, a TendonPlant or a preset name "
+            f"({sorted(plants.PRESETS) + list(plants.TENDON_PRESETS)}), got "
+            f"{type(plant).__name__}"
+        )
+    return plant

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._math import solve_spd
+from . import checks
 
 
 class Plant(NamedTuple):
@@ -338,6 +339,7 @@ def check(plant: Plant) -> Plant:
     for name in positive:
         if np.any(np.asarray(getattr(plant, name)) <= 0):
             raise ValueError(f"plant.{name} must be > 0, got {np.asarray(getattr(plant, name))}")
+    checks.plant_values(plant, tuple(positive))  # inf and NaN (dynamics/checks.py)
     if np.any(np.asarray(plant.q_min) >= np.asarray(plant.q_max)):
         raise ValueError("plant.q_min must be < plant.q_max for every joint")
     return plant

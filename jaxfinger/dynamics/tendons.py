@@ -37,8 +37,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._math import solve_spd
+from . import checks, distribution, integrators, limits, plants
 from . import contact as contact_mod
-from . import distribution, integrators, limits, plants
 from .plants import Plant
 
 __all__ = [
@@ -283,6 +283,8 @@ def check(tp: TendonPlant) -> TendonPlant:
         arr = np.asarray(getattr(tp, name))
         if arr.shape != () or not arr >= 0:
             raise ValueError(f"tendon plant {name} must be a number >= 0, got {arr.tolist()}")
+    own = tuple(f for f in TendonPlant._fields if f not in ("link", "contact"))
+    checks.tendon_values(tp, own)  # inf and NaN (dynamics/checks.py)
     distribution.check_routing(r, tp.f_min, tp.f_max)
     if tp.contact is not None:
         c = tp.contact
@@ -413,7 +415,7 @@ def resolve_config(config, *plant_list: TendonPlant):
         for tp in plant_list:
             radius = _radius(tp, config.dt / sub, config.integrator)
             if radius > 1.0 + 1e-9:
-                raise ValueError(
+                raise checks.UnstableError(
                     f"substeps={sub} is unstable for this tendon plant with integrator "
                     f"{config.integrator!r} (spectral radius {radius:.4f} > 1); use the default "
                     f"substeps=None ({recommended_substeps(tp, config.dt, config.integrator)})"

@@ -247,6 +247,11 @@ class Settings(NamedTuple):
     quick: bool = False
 
 
+#: Longest horizon a reproduction accepts, s (100x the paper's 6 s): every figure keeps its
+#: trajectories in memory (about 150 bytes per control step and controller on `finger`).
+MAX_T_FINAL_S = 600.0
+
+
 def settings(quick: bool = False, **overrides) -> Settings:
     """Default settings; `quick=True`: 2 s horizon and 3 seeds (what the tests run)."""
     base = Settings(t_final=2.0, n_seeds=3, quick=True) if quick else Settings()
@@ -255,9 +260,10 @@ def settings(quick: bool = False, **overrides) -> Settings:
         raise ValueError(f"n_seeds must be >= 1, got {out.n_seeds}")
     if out.seed < 0:
         raise ValueError(f"seed must be >= 0, got {out.seed}")
-    if not (math.isfinite(out.t_final) and out.t_final > STEADY_START_S):
+    if not (math.isfinite(out.t_final) and STEADY_START_S < out.t_final <= MAX_T_FINAL_S):
         raise ValueError(
-            f"t_final must be > {STEADY_START_S:g} s (the claim-4 window starts there), "
+            f"t_final must be in ({STEADY_START_S:g}, {MAX_T_FINAL_S:g}] s (the claim-4 window "
+            f"starts at {STEADY_START_S:g} s; the figures keep whole trajectories in memory), "
             f"got {out.t_final}"
         )
     plants.get(out.plant)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -204,6 +205,9 @@ def _list(name: str, values: Sequence) -> Axis:
     if group == "config":
         out = tuple(_static_value(name, field, v) for v in values)
     else:
+        bad = [v for v in values if not isinstance(v, str | int | float | np.number)]
+        if bad or any(isinstance(v, bool | np.bool_) for v in values):
+            raise ValueError(f"axis {name!r}: values must be finite numbers, got {list(values)}")
         out = tuple(_number(v, name) if isinstance(v, str) else float(v) for v in values)
         if not all(math.isfinite(v) for v in out):
             raise ValueError(f"axis {name!r}: values must be finite, got {list(values)}")
@@ -238,6 +242,8 @@ def as_axes(axes) -> tuple[Axis, ...]:
     """Axes from spec strings, `Axis` objects, or a mapping `name -> values | "lin:..."`."""
     if isinstance(axes, str | Axis):
         axes = [axes]
+    if axes is None:
+        raise ValueError("axes must be spec strings, Axis objects or {name: values}, got None")
     if isinstance(axes, Mapping):
         items = []
         for name, values in axes.items():
@@ -325,7 +331,7 @@ def points(axes: Sequence[Axis], sample: str = "grid", n: int | None = None, see
             raise ValueError("n is only for sample='random' or 'sobol' (a grid has every point)")
         index = np.indices([len(a.values) for a in axes]).reshape(len(axes), -1)
         return {a.name: _take(a, idx) for a, idx in zip(axes, index, strict=True)}
-    if n is None or int(n) < 1:
+    if n is None or isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
         raise ValueError(f"n must be an integer >= 1 for sample={sample!r}, got {n!r}")
     n = int(n)
     if sample == "random":

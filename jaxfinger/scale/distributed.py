@@ -49,6 +49,7 @@ __all__ = [
     "DistributedError",
     "EXIT_PEER_FAILURE",
     "abandon",
+    "check_timeout",
     "barrier",
     "global_array",
     "initialize",
@@ -118,6 +119,11 @@ def _timeout(value: float | None, env: str, default: int, what: str) -> int:
     return int(round(value))
 
 
+def check_timeout(value: float, what: str = "heartbeat timeout") -> int:
+    """`value` (s) as an int if in [1, 86400]; DistributedError naming `what` otherwise."""
+    return _timeout(value, "", DEFAULT_HEARTBEAT_TIMEOUT_S, what)
+
+
 def _check_coordinator(address: str) -> str:
     host, sep, port = address.rpartition(":")
     if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
@@ -125,6 +131,14 @@ def _check_coordinator(address: str) -> str:
             f"coordinator must be HOST:PORT with a port in [1, 65535], got {address!r}"
         )
     return address
+
+
+def _check_process_id(process_id: int, num_processes: int) -> None:
+    if not 0 <= process_id < num_processes:
+        raise DistributedError(
+            f"process-id must be in [0, {num_processes - 1}] (num-processes {num_processes}), "
+            f"got {process_id}"
+        )
 
 
 def settings(
@@ -171,6 +185,8 @@ def settings(
         raise DistributedError(f"num-processes must be >= 1, got {num_processes}")
     if num_processes == 1 and process_id in (None, 0):
         return None  # one process: an ordinary run
+    if num_processes is not None and process_id is not None:
+        _check_process_id(process_id, num_processes)  # before "missing: ...", which misleads
     missing = [
         name
         for name, value in (
@@ -186,11 +202,7 @@ def settings(
             f"(or JAXFINGER_COORDINATOR / _NUM_PROCESSES / _PROCESS_ID); missing: "
             f"{', '.join(missing)}"
         )
-    if not 0 <= process_id < num_processes:
-        raise DistributedError(
-            f"process-id must be in [0, {num_processes - 1}] (num-processes {num_processes}), "
-            f"got {process_id}"
-        )
+    _check_process_id(process_id, num_processes)
     return {
         "coordinator": _check_coordinator(coordinator),
         "num_processes": int(num_processes),

@@ -28,8 +28,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import functools
-import hashlib
-import json
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +39,7 @@ from .. import controllers as controllers_mod
 from ..controllers.base import Controller, gains_to_dict
 from ..dynamics import models, stability, tendons
 from ..dynamics import plants as plants_mod
+from ..dynamics.checks import UnstableError
 from ..dynamics.plants import Plant
 from ..io import files, progress, provenance
 from ..sim import scenarios as scenarios_mod
@@ -48,7 +47,7 @@ from ..sim.config import SimConfig
 from ..sim.objective import Objective
 from ..sim.scenarios import Scenario
 from ..sim.summary import METRICS, metric_values, summary_terms
-from . import distributed, sharding
+from . import distributed, sharding, sweep_checks, sweep_store
 from .axes import as_axes, points
 from .table import SweepResult, build_columns
 
@@ -142,7 +141,11 @@ def _check_axes(axes, ctrls, plant, scenario, config) -> None:
 def _controllers(controllers) -> tuple[Controller, ...]:
     if isinstance(controllers, str | Controller):
         controllers = [controllers]
-    out = tuple(c if isinstance(c, Controller) else controllers_mod.get(c) for c in controllers)
+    if not isinstance(controllers, list | tuple):
+        raise TypeError(
+            f"controllers must be a name, a Controller or a list of them, got {controllers!r}"
+        )
+    out = tuple(controllers_mod.as_controller(c, "each of controllers") for c in controllers)
     if not out:
         raise ValueError("controllers must name at least one controller")
     names = [c.name for c in out]
@@ -190,6 +193,17 @@ def _evaluator(controller, config, window, metrics, weights, n_joints):
     return sharding.shard_evaluate(batched, mesh=mesh)
 
 
+def _resolve(cfg: SimConfig, true_plant, axes, pts, row) -> SimConfig:
+    """`cfg.resolve(true_plant)`; a refusal other than instability names the point."""
+    try:
+        return cfg.resolve(true_plant)
+    except UnstableError:
+        raise
+    except ValueError as err:
+        at = ", ".join(f"{a.name}={pts[a.name][row]}" for a in axes)
+        raise ValueError(f"the point {at}: {' '.join(str(err).split())}") from None
+
+
 def _static_groups(pts, axes, plant, scenario, config, n_points):
     """Resolve each distinct (static values, true plant) once.
 
@@ -215,8 +229,8 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
         cfg = config.replace(**{a.field: pts[a.name][row] for a in static}) if static else config
         true_plant = models.scale_inertia(_concrete(plant, plant_axes, row), scale[row])
         try:
-            resolved_of[key] = (cfg, cfg.resolve(true_plant), 0)
-        except ValueError:
+            resolved_of[key] = (cfg, _resolve(cfg, true_plant, axes, pts, row), 0)
+        except UnstableError:  # any other ValueError is the user's: raised, naming the point
             if models.is_tendon(true_plant):  # a stable count (not searched down to the least)
                 n = tendons.recommended_substeps(true_plant, cfg.dt, cfg.integrator)
             else:
@@ -246,60 +260,11 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
     return programs, table[:, 0], table[:, 1], table[:, 2]
 
 
-def _points_hash(pts: dict) -> str:
-    digest = hashlib.sha256()
-    for name, column in sorted(pts.items()):
-        column = np.asarray(column)
-        digest.update(name.encode())
-        digest.update(column.tobytes() if column.dtype != object else repr(list(column)).encode())
-    return digest.hexdigest()
-
-
-def _fingerprint(spec: dict) -> str:
-    text = json.dumps(provenance.to_jsonable(spec), sort_keys=True, allow_nan=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _prepare_out(out: str, fingerprint: str, spec: dict, resume: bool) -> str:
-    out = files.check_writable_dir(out)
-    chunks = os.path.join(out, "chunks")
-    spec_path = os.path.join(out, "spec.json")
-    if os.path.exists(spec_path):
-        with open(spec_path) as fh:
-            old = json.load(fh).get("fingerprint")
-        if old != fingerprint:
-            raise ValueError(
-                f"out={out} holds another sweep (fingerprint {old}, this one {fingerprint}): "
-                "choose another folder or remove it"
-            )
-        done = os.path.isdir(chunks) and any(f.endswith(".npz") for f in os.listdir(chunks))
-        if done and not resume:
-            raise ValueError(
-                f"out={out} holds finished chunks of this sweep: pass resume=True (--resume) "
-                "to continue it, or choose another folder"
-            )
-    else:
-        provenance.atomic_write_json(spec_path, {"fingerprint": fingerprint, "spec": spec})
-    os.makedirs(chunks, exist_ok=True)
-    return chunks
-
-
-def _load_chunk(path: str, fingerprint: str):
-    try:
-        with np.load(path) as data:
-            if str(data["fingerprint"]) != fingerprint:
-                return None
-            return {k: data[k] for k in data.files if k != "fingerprint"}
-    except (OSError, KeyError, ValueError):
-        return None  # unreadable: computed again
-
-
 def _run_plan(
     plan,
     loaded,
     compute,
-    path_of,
-    fingerprint,
+    save,
     values,
     diverged,
     t_div,
@@ -313,9 +278,7 @@ def _run_plan(
         chunk = loaded.get(k)
         if chunk is None:
             chunk = compute(ci, pi, rows, size)
-            path = path_of(k)
-            if path is not None:
-                files.atomic_savez(path, **chunk, fingerprint=np.asarray(fingerprint))
+            save(k, chunk)
         idx = ci * n_points + rows
         for m in metrics:
             values[m][idx] = chunk[f"metric_{m}"]
@@ -372,13 +335,19 @@ def sweep(
     """
     t_start = time.perf_counter()
     axes = as_axes(axes)
+    sweep_checks.check_options(sample, n, seed, out, resume)
     ctrls = _controllers(controllers)
-    plant = plants_mod.finger() if plant is None else plant
+    sweep_checks.check_size(axes, sample, n, len(ctrls))  # before anything is allocated
+    plant = plants_mod.finger() if plant is None else models.as_plant(plant)
     scenario = scenarios_mod.nominal() if scenario is None else scenario
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    if config is not None and not isinstance(config, SimConfig):
+        raise TypeError(f"config must be a SimConfig, got {type(config).__name__}")
     if scenario.key is None:
         scenario = scenario._replace(key=jax.random.PRNGKey(0))
     config = SimConfig(t_final=6.0) if config is None else config
-    metrics = tuple(metrics)
+    metrics = (metrics,) if isinstance(metrics, str) else tuple(metrics or ())
     bad = [m for m in metrics if m not in METRICS]
     if bad or not metrics:
         raise ValueError(f"metrics must be names from {list(METRICS)}, got {list(metrics)}")
@@ -391,6 +360,7 @@ def sweep(
     models.check(plant)
     base_gains = _base_gains(gains, ctrls)
     _check_axes(axes, ctrls, plant, scenario, config)
+    sweep_checks.check_base(axes, plant, scenario, config)  # base data against base config
     pts = points(axes, sample, n, seed)
     n_points = len(next(iter(pts.values()))) if pts else 1
     dtype = np.dtype(jax.numpy.result_type(plant.jbar))
@@ -421,10 +391,10 @@ def sweep(
         "seed": seed,
         "chunk_size": chunk_size,
         "dtype": str(dtype),
-        "points": _points_hash(pts),
+        "points": sweep_store.points_hash(pts),
     }
-    fingerprint = _fingerprint(spec)
-    chunk_dir = None if out is None else _prepare_out(out, fingerprint, spec, resume)
+    fingerprint = sweep_store.fingerprint(spec)
+    chunk_dir = None if out is None else sweep_store.prepare_out(out, fingerprint, spec, resume)
 
     n_rows = len(ctrls) * n_points
     values = {m: np.full(n_rows, np.nan) for m in metrics}
@@ -457,14 +427,26 @@ def sweep(
     def path_of(k):
         return None if chunk_dir is None else os.path.join(chunk_dir, f"chunk_{k:06d}.npz")
 
+    def digest(k) -> str:  # the identity of chunk k's rows, stored in its file
+        ci, pi, rows, _ = plan[k]
+        return sweep_checks.rows_digest(ci, pi, rows, pts)
+
+    def save(k, chunk) -> None:
+        path = path_of(k)
+        if path is not None:
+            ids = dict(fingerprint=np.asarray(fingerprint), rows=np.asarray(digest(k)))
+            files.atomic_savez(path, **chunk, **ids)
+
     def stored(k):
         path = path_of(k)
-        return _load_chunk(path, fingerprint) if resume and path and os.path.exists(path) else None
+        if not (resume and path and os.path.exists(path)):
+            return None
+        return sweep_store.load_chunk(path, fingerprint, digest(k), len(plan[k][2]))
 
     loaded = {k: stored(k) for k in range(len(plan))} if resume else {}
     try:
-        _run_plan(plan, loaded, compute, path_of, fingerprint, values, diverged, t_div, metrics,
-                  n_points, bar, callback)  # fmt: skip
+        _run_plan(plan, loaded, compute, save, values, diverged, t_div, metrics, n_points, bar,
+                  callback)  # fmt: skip
     finally:
         if bar is not None:
             bar.close()
@@ -499,4 +481,5 @@ def sweep(
     if out is not None:
         result.to_csv(os.path.join(out, "sweep.csv"))
         result.save_npz(os.path.join(out, "sweep.npz"))
+        sweep_store.finish_out(out)
     return result

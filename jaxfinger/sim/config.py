@@ -18,6 +18,7 @@ import jax
 import numpy as np
 
 from ..dynamics import integrators, plants, stability, tendons
+from ..dynamics.checks import UnstableError
 from ..dynamics.plants import Plant
 from ..dynamics.tendons import TendonPlant
 
@@ -162,7 +163,7 @@ class SimConfig:
         if radius > 1.0 + 1e-9:
             needed = stability.minimum_stable_substeps(plant, dt, integrator, rigid, n)
             recommended = stability.recommended_substeps(plant, dt, integrator, rigid)
-            raise ValueError(
+            raise UnstableError(
                 f"substeps={n} (h={dt / n:.3g} s) is unstable for this plant with integrator "
                 f"{integrator!r} (spectral radius {radius:.4f} > 1 of the linearised step); use "
                 f"substeps >= {needed} (h <= {dt / needed:.3g} s), or the default "

@@ -24,8 +24,9 @@ from typing import Any
 
 import jax
 
+from ..controllers import as_controller
 from ..controllers.base import Controller
-from ..dynamics import plants
+from ..dynamics import models, plants
 from ..dynamics.plants import Plant
 from . import scenarios
 from .config import SimConfig, is_concrete
@@ -51,7 +52,13 @@ def cost_terms(
 
     Rectangle rule with weight `dt` at the control instants, as `jf.metrics`. `config` must be
     resolved; `checkpoint` wraps the scan body in `jax.checkpoint`.
+
+    Gains outside their range (`controller.valid`, traceable) count as diverged, so every
+    objective is `inf` for them, as for NaN gains: under `jit`/`vmap` (a PSO swarm, a batch)
+    no check can raise. The rollout then runs on the default gains instead (the double where),
+    so values and gradients stay finite; valid gains give bitwise the same terms.
     """
+    gains, valid = controller.guard(gains)
     carry0, body, dtype = closed_loop(plant, controller, gains, scenario, config)
 
     def cost_body(carry, k):
@@ -65,7 +72,7 @@ def cost_terms(
         cost_body = jax.checkpoint(cost_body)
     # int32 step counters (int64 ones slow XLA:CPU under x64), nested loops (`chunked_scan`)
     (_, terms), _ = chunked_scan(cost_body, (carry0, CostTerms.zeros(dtype)), config.n_steps)
-    return terms
+    return terms._replace(diverged=terms.diverged | ~valid)
 
 
 @functools.cache
@@ -120,6 +127,8 @@ def make_cost(*args, objective: Objective | str | None = None, checkpoint: bool 
     A diverged rollout costs `inf`. `checkpoint`: `jax.checkpoint` the scan body (bounded
     reverse-mode memory).
     """
+    if len(args) >= 2 and isinstance(args[0], str) and isinstance(args[1], SimConfig):
+        args = (as_controller(args[0]), *args[1:])  # make_cost("ndo_nftsm", config)
     if args and isinstance(args[0], Controller):
         controller, config, *rest = args
         if len(rest) > 1 or settings or (rest and objective is not None):
@@ -130,7 +139,10 @@ def make_cost(*args, objective: Objective | str | None = None, checkpoint: bool 
         _check_window_inside(objective, config)
         return _pure_cost(controller, config, objective, bool(checkpoint))
     objective = _objective(objective)
+    if len(args) < 2:
+        raise TypeError("make_cost takes (plant, controller, ...) or (controller, config, ...)")
     plant, controller, *rest = args
+    plant, controller = models.as_plant(plant), as_controller(controller)  # or their names
     scenario = rest.pop(0) if rest else settings.pop("scenario", None)
     config = rest.pop(0) if rest else settings.pop("config", None)
     if rest:

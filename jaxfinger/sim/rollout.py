@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 
+from ..controllers import as_controller
 from ..controllers.base import Controller
 from ..dynamics import models, tendons
 from ..dynamics.plants import Plant
@@ -97,9 +98,11 @@ def simulate(
     """Simulate the closed loop and return the whole `Trajectory`.
 
     Args:
-      plant: physical parameters (`jf.plants.finger()`, ...).
-      controller: a `Controller` (`jf.controllers.get(name)`).
-      gains: the controller's gains pytree; default `controller.default_gains`.
+      plant: physical parameters (`jf.plants.finger()`, ...), or a preset name (`"finger"`).
+      controller: a `Controller` (`jf.controllers.get(name)`), or a registry name
+        (`"ndo_nftsm"`).
+      gains: the controller's gains pytree, or a dict of some gains (the others default);
+        default `controller.default_gains`.
       scenario: reference, disturbance, initial error, inertia scale, key; default
         `jf.scenarios.nominal()`.
       config: a `SimConfig`; or give its fields as keywords (`t_final=2.0`, `dt`, `substeps`,
@@ -108,7 +111,13 @@ def simulate(
 
     Returns:
       `Trajectory` with time-leading arrays.
+
+    Raises:
+      TypeError: a plant or controller of the wrong type (e.g. swapped), or a gain that is not
+        a number; ValueError: a value outside its range, naming it.
     """
+    plant = models.as_plant(plant)  # a preset name ("finger") is accepted, as by sweep/tune
+    controller = as_controller(controller)
     if isinstance(plant, tendons.TendonPlant):  # tendon-space plant: its own closed loop
         from . import tendon_rollout
 
@@ -116,6 +125,8 @@ def simulate(
             plant, controller, gains, scenario, config, jit=jit, **settings
         )
     gains = controller.default_gains if gains is None else gains
+    if isinstance(gains, dict):  # {"k1": 20.0}: the defaults with these replaced
+        gains = controller.gains(**gains)
     scenario = scenarios.nominal() if scenario is None else scenario
     controller.validate(gains, n_joints=models.n_joints(plant))
     cfg = config_of(config, settings).resolve(plant)

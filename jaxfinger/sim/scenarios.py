@@ -264,8 +264,11 @@ def check(scen: Scenario, dt: float) -> Scenario:
             raise ValueError(f"scenario.{name} must be > {lower}, got {np.asarray(value)}")
     hold = scen.disturbance.noise_hold
     if not isinstance(hold, jax.core.Tracer):
-        ratio = np.asarray(hold) / dt
-        if np.any(ratio < 1 - 1e-9) or np.any(np.abs(ratio - np.round(ratio)) > 1e-6):
+        # Whole periods compared as integers: `n = round(hold / dt)` periods must give the hold
+        # to a relative 1e-6 (float32 storage of 0.1 s is off by 1.5e-8; 0.099 s by 1e-2).
+        hold_s = np.asarray(hold, dtype=np.float64)
+        periods = np.round(hold_s / dt)
+        if np.any(periods < 1) or np.any(np.abs(hold_s - periods * dt) > 1e-6 * hold_s):
             raise ValueError(
                 f"scenario.disturbance.noise_hold={np.asarray(hold)} s must be a whole multiple "
                 f"(>= 1) of the control period dt={dt} s"

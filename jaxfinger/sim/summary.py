@@ -49,7 +49,12 @@ def summary_terms(
     config: SimConfig,
     window=(0.0, None),
 ) -> Summary:
-    """Scan the closed loop over `config` (resolved) and summarise it over `window` (pure)."""
+    """Scan the closed loop over `config` (resolved) and summarise it over `window` (pure).
+
+    Out-of-range gains (`controller.valid`) are reported as diverged at `t = 0` (every metric
+    `inf`), as in `jaxfinger.sim.cost.cost_terms`.
+    """
+    gains, valid = controller.guard(gains)
     carry0, body, dtype = closed_loop(plant, controller, gains, scenario, config)
     zero = jnp.zeros((), dtype)
 
@@ -66,7 +71,9 @@ def summary_terms(
     steps = jnp.arange(config.n_steps, dtype=jnp.int32)
     init = (carry0, CostTerms.zeros(dtype), zero, zero)
     (sim_carry, terms, peak, max_e), _ = jax.lax.scan(summary_body, init, steps)
-    return Summary(terms, peak, max_e, sim_carry.t_diverged)
+    terms = terms._replace(diverged=terms.diverged | ~valid)
+    t_diverged = jnp.where(valid, sim_carry.t_diverged, jnp.zeros_like(sim_carry.t_diverged))
+    return Summary(terms, peak, max_e, t_diverged)
 
 
 def metric_values(

@@ -1,0 +1,176 @@
+"""What `jf.sweep` checks before any work: its options, its size, its base data, its folder.
+
+Every check raises a one-line `ValueError` (`TypeError` for a wrong type) naming the parameter
+and its allowed range, before anything is allocated, compiled or written:
+
+- options: `n` an integer >= 1 (random / Sobol), `seed` in `[0, 2**32)`, `resume=True` only
+  with `out`, `out` a non-empty path;
+- size: at most `MAX_ROWS` rows (points x controllers), counted from the axes alone;
+- base data: the base plant and scenario against the base config (and every `config.dt` /
+  `config.model` value of the axes): the noise hold a whole number of control periods, the
+  joint model meaningful for the plant (`rigid` has no meaning for a tendon plant; `flexible`
+  none for a rigid preset such as `liu`);
+- folder: `out/spec.json` readable (a damaged one is named), no other command's results (the
+  `manifest.json` of `tune` / `reproduce`), no `sweep.csv` / `sweep.npz` this sweep did not
+  write;
+- chunks: each chunk file carries a digest of the rows it holds (`rows_digest`), so a chunk
+  copied over another is refused on `resume` instead of being read as the other's rows.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import numbers
+import os
+
+import numpy as np
+
+from ..dynamics import models
+from ..io import manifest
+from ..io import numbers as io_numbers
+from ..sim import scenarios as scenarios_mod
+
+__all__ = [
+    "MAX_ROWS",
+    "check_base",
+    "check_folder",
+    "check_options",
+    "check_size",
+    "read_spec",
+    "rows_digest",
+]
+
+#: Most rows (points x controllers) a sweep runs: its columns and points stay in memory
+#: (about 100 bytes a row), and more rows would run for days.
+MAX_ROWS = 10_000_000
+
+#: Files a sweep writes in `out` (beside `chunks/`).
+OUTPUTS = ("sweep.csv", "sweep.npz")
+
+
+def check_options(sample: str, n, seed, out, resume) -> None:
+    """`n`, `seed`, `out` and `resume` (one line each)."""
+    if n is not None and (isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1):
+        raise ValueError(f"n must be an integer >= 1 (points of a {sample!r} sample), got {n!r}")
+    io_numbers.check_seed(seed, "seed")
+    if out is not None and not str(os.fspath(out)).strip():
+        raise ValueError(f"out must be a folder path (not empty), got {out!r}")
+    if not isinstance(resume, bool):
+        raise TypeError(f"resume must be True or False, got {resume!r}")
+    if resume and out is None:
+        raise ValueError("resume=True needs out (the folder of the sweep to continue)")
+
+
+def check_size(axes, sample: str, n, n_controllers: int) -> int:
+    """The number of rows; ValueError, with the size it would have been, above `MAX_ROWS`."""
+    if sample == "grid" or n is None:
+        points = math.prod(len(a.values) for a in axes) if axes else 1
+        how = " x ".join(str(len(a.values)) for a in axes) or "1"
+        how = f"a grid of {how} points"
+    else:
+        points = int(n)
+        how = f"n={points} points"
+    rows = points * n_controllers
+    if rows > MAX_ROWS:
+        raise ValueError(
+            f"the sweep would have {rows:,} rows ({how} x {n_controllers} controller(s)), more "
+            f"than the {MAX_ROWS:,} allowed: use fewer points (a coarser grid, a smaller n) or "
+            "several sweeps"
+        )
+    return rows
+
+
+def _check_model(plant, model: str) -> None:
+    if model == "rigid" and models.is_tendon(plant):
+        raise ValueError(
+            "config.model='rigid' has no meaning for a tendon plant (its tendons are elastic); "
+            "valid: 'auto' or 'flexible'"
+        )
+    if model == "flexible" and models.is_rigid(plant):
+        raise ValueError(
+            "config.model='flexible' needs a finite tendon_stiffness, but this plant is rigid "
+            "(tendon_stiffness = inf, e.g. the liu preset); valid: 'auto' or 'rigid'"
+        )
+
+
+def check_base(axes, plant, scenario, config) -> None:
+    """The base plant and scenario against the base config and every config axis value.
+
+    A field that an axis sweeps is checked by the axis (`_check_axes`), so here only the
+    combinations: each `config.model` with the plant, each `dt` with each noise hold.
+    """
+    by_name = {a.name: a for a in axes}
+    model_axis = by_name.get("config.model")
+    plant_swept = {a.field for a in axes if a.group == "plant"}
+    for model in model_axis.values if model_axis else (config.model,):
+        where = "axis 'config.model'" if model_axis else "config.model"
+        if plant_swept & {"tendon_stiffness"} and model == "flexible":
+            continue  # the points' own stiffness decides; resolved per point
+        try:
+            _check_model(plant, model)
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
+    dt_axis = by_name.get("config.dt")
+    hold_axis = by_name.get("scenario.disturbance.noise_hold")
+    holds = hold_axis.values if hold_axis else (None,)
+    for dt in dt_axis.values if dt_axis else (config.dt,):
+        for hold in holds:
+            scen = scenario
+            if hold is not None:
+                scen = scenario._replace(disturbance=scenario.disturbance._replace(noise_hold=hold))
+            try:
+                scenarios_mod.check(scen, dt)
+            except ValueError as err:
+                where = "axis 'config.dt'" if dt_axis else f"config.dt={dt}"
+                raise ValueError(f"{where}: {' '.join(str(err).split())}") from None
+
+
+def read_spec(path: str) -> dict:
+    """`out/spec.json` of an earlier sweep; ValueError naming the file when it is damaged."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (UnicodeDecodeError, ValueError) as err:
+        raise ValueError(
+            f"{path} is damaged (not a sweep's spec: {type(err).__name__}); remove the folder's "
+            "sweep files or choose another out"
+        ) from None
+    if not (isinstance(data, dict) and isinstance(data.get("fingerprint"), str)):
+        raise ValueError(
+            f"{path} is damaged (not a sweep's spec: no fingerprint); remove the folder's sweep "
+            "files or choose another out"
+        )
+    return data
+
+
+def check_folder(out: str, has_spec: bool) -> None:
+    """Refuse a folder of another command's results, or sweep outputs without a spec."""
+    if not os.path.isdir(out):
+        return
+    previous = manifest.read(out)
+    if previous is not None and previous.get("command") != "sweep":
+        raise ValueError(
+            f"out={out} holds the results of `jaxfinger {previous.get('command')}` (its "
+            f"{manifest.MANIFEST}); choose another folder for the sweep"
+        )
+    if not has_spec:
+        foreign = [name for name in OUTPUTS if os.path.exists(os.path.join(out, name))]
+        if foreign:
+            raise ValueError(
+                f"out={out} holds {foreign[0]} but no spec.json: not written by a sweep "
+                "(or its spec was removed); choose another folder or remove it"
+            )
+
+
+def rows_digest(controller: int, program: int, rows: np.ndarray, pts: dict) -> str:
+    """A digest of the rows a chunk holds: controller, program, row indices, axis values."""
+    digest = hashlib.sha256()
+    digest.update(f"{controller}:{program}:".encode())
+    digest.update(np.asarray(rows, np.int64).tobytes())
+    for name, column in sorted(pts.items()):
+        values = np.asarray(column)[np.asarray(rows, np.int64)]
+        digest.update(name.encode())
+        digest.update(values.tobytes() if values.dtype != object else repr(list(values)).encode())
+    return digest.hexdigest()[:32]
