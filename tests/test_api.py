@@ -95,3 +95,21 @@ def test_out_of_range_gains_under_tracing_cost_inf_with_finite_gradients():
     terms = jax.jit(cost_terms, static_argnums=(1, 4))(plant, ctrl, g, scen, cfg)
     assert float(cost(g, plant, scen)) == float(jf.Objective().value(terms, 1))
     assert bool(ctrl.valid(g)) and not bool(ctrl.valid(g._replace(gamma=2.0)))
+
+
+def test_the_pure_cost_and_simulate_batch_check_concrete_plants_and_scenarios():
+    import jax.numpy as jnp
+    import pytest
+
+    plant, ctrl = jf.plants.finger(), jf.controllers.get("ndo_pid")
+    cfg = jf.SimConfig(t_final=0.05).resolve(plant)
+    cost = jf.make_cost(ctrl, cfg)
+    bad = plant._replace(torque_limit=jnp.asarray([jnp.inf]))
+    with pytest.raises(ValueError, match="plant.torque_limit must be finite and > 0"):
+        cost(ctrl.default_gains, bad, jf.scenarios.nominal())
+    noisy = jf.scenarios.gaussian_noise()
+    negative = noisy._replace(disturbance=noisy.disturbance._replace(noise_std=-1.0))
+    with pytest.raises(ValueError, match="noise_std must be >= 0"):
+        cost(ctrl.default_gains, plant, negative)
+    with pytest.raises(ValueError, match="plant.torque_limit must be finite"):
+        jf.rollout.simulate_batch(bad, ctrl, ctrl.default_gains, [noisy], cfg)

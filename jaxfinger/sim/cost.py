@@ -78,8 +78,12 @@ def cost_terms(
 @functools.cache
 def _pure_cost(controller: Controller, config: SimConfig, objective: Objective, checkpoint: bool):
     def cost(gains, plant: Plant, scenario: Scenario):
-        # Type and shapes; ranges for concrete values (tracers pass).
+        # Type and shapes; ranges for concrete values (tracers pass: `cost_terms` masks them).
         controller.validate(gains, n_joints=plants.n_joints(plant))
+        if is_concrete(plant):  # called eagerly: the same checked entry as simulate
+            models.check(plant)
+        if is_concrete(scenario):
+            scenarios.check(scenario, config.dt)
         terms = cost_terms(plant, controller, gains, scenario, config, objective.window, checkpoint)
         return objective.value(terms, plants.n_joints(plant))
 

@@ -166,6 +166,8 @@ def simulate_batch(
     Returns:
       A `Trajectory` whose arrays have a leading batch axis `(B, ...)`.
     """
+    plant = models.check(models.as_plant(plant))  # also when the config comes resolved
+    controller = as_controller(controller)
     controller.validate(gains, n_joints=models.n_joints(plant))
     if not config.resolved:
         config = config.resolve(
