@@ -123,7 +123,9 @@ def check_base(axes, plant, scenario, config) -> None:
             try:
                 scenarios_mod.check(scen, dt)
             except ValueError as err:
-                where = "axis 'config.dt'" if dt_axis else f"config.dt={dt}"
+                if not dt_axis:  # the message names the field (and dt where it matters)
+                    raise
+                where = f"axis 'config.dt' value {dt:g}"
                 raise ValueError(f"{where}: {' '.join(str(err).split())}") from None
 
 
