@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 API = DOCS / "api"
 
+
 def _render_module():
     spec = importlib.util.spec_from_file_location("render_readme", DOCS / "render_readme.py")
     module = importlib.util.module_from_spec(spec)

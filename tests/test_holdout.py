@@ -228,4 +228,4 @@ def test_a_deterministic_scenario_is_one_rollout_in_every_set(plant):
         t_final=T,
     )
     assert res.n_training == 1 and res.n_holdout == 1
-    assert res.cost_holdout == pytest.approx(res.cost.train, rel=1e-12)  # no noise: the same rollout
+    assert res.cost_holdout == pytest.approx(res.cost.train, rel=1e-12)  # no noise: same rollout

@@ -14,6 +14,7 @@ dispatch is on the Python type (static), never on traced values.
     models.with_nominal(plant, jbar)    # the controllers' nominal inertia replaced
     models.check(plant)                 # ValueError naming the first bad parameter
     models.field_path(tp, "mass")       # "link.mass": where a parameter lives in the pytree
+    models.as_plant("finger")           # a plant, or the preset a name gives
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ __all__ = [
     "JOINT_PRESETS",
     "PLANT_TYPES",
     "TENDON_PRESETS",
+    "as_plant",
     "check",
     "field_path",
     "field_names",
@@ -134,3 +136,22 @@ def get(name: str) -> Plant:
         valid = sorted(JOINT_PRESETS) + list(TENDON_PRESETS)
         raise ValueError(f"unknown plant {name!r}; valid names: {valid}")
     return JOINT_PRESETS[name]()
+
+
+def as_plant(plant, name: str = "plant"):
+    """`plant` itself, or the preset it names (`"finger"`, `"finger_tendon"`, ...).
+
+    Raises:
+      TypeError: naming `name` and what was expected, for anything else (e.g. a controller
+        passed where the plant goes).
+      ValueError: an unknown preset name (the valid names listed).
+    """
+    if isinstance(plant, str):
+        return get(plant)
+    if not is_plant(plant):
+        raise TypeError(
+            f"{name} must be a Plant, a TendonPlant or a preset name "
+            f"({sorted(JOINT_PRESETS) + list(TENDON_PRESETS)}), got "
+            f"{type(plant).__name__}"
+        )
+    return plant

@@ -38,8 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._math import solve_spd
+from . import checks, distribution, joint_plant, limits
 from . import contact as contact_mod
-from . import distribution, joint_plant, limits
 from .joint_plant import Plant
 
 __all__ = [
@@ -271,6 +271,8 @@ def check(tp: TendonPlant) -> TendonPlant:
         arr = np.asarray(getattr(tp, name))
         if arr.shape != () or not arr >= 0:
             raise ValueError(f"tendon plant {name} must be a number >= 0, got {arr.tolist()}")
+    own = tuple(f for f in TendonPlant._fields if f not in ("link", "contact"))
+    checks.tendon_values(tp, own)  # inf and NaN (dynamics/checks.py)
     distribution.check_routing(r, tp.f_min, tp.f_max)
     if tp.contact is not None:
         c = tp.contact

@@ -13,8 +13,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import checks, integrators, joint_plant
 from . import contact as contact_mod
-from . import integrators, joint_plant
 from .tendon_plant import (
     TendonPlant,
     TendonState,
@@ -145,7 +145,7 @@ def resolve_config(config, *plant_list: TendonPlant):
         for tp in plant_list:
             radius = _radius(tp, config.dt / sub, config.integrator)
             if radius > 1.0 + 1e-9:
-                raise ValueError(
+                raise checks.UnstableError(
                     f"substeps={sub} is unstable for this tendon plant with integrator "
                     f"{config.integrator!r} (spectral radius {radius:.4f} > 1); use the default "
                     f"substeps=None ({recommended_substeps(tp, config.dt, config.integrator)})"
