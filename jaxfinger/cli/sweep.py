@@ -113,7 +113,11 @@ def run(args) -> int:
             chunk_size=args.chunk_size,
         )
         result = sweep(
-            axes, out=args.out, resume=args.resume, show_progress=not args.quiet, **kwargs
+            axes,
+            out=args.out,
+            resume=args.resume,
+            show_progress=False if args.quiet else None,
+            **kwargs,
         )
     except (ValueError, OSError) as err:
         raise CLIError(err) from None

@@ -22,7 +22,7 @@ from typing import TextIO
 
 from . import files
 
-__all__ = ["Progress", "format_duration", "in_jupyter", "phase"]
+__all__ = ["Progress", "format_duration", "in_jupyter", "on_terminal", "phase"]
 
 
 def format_duration(seconds: float) -> str:
@@ -43,6 +43,16 @@ def in_jupyter() -> bool:
         return False
     shell = ipython.get_ipython()
     return shell is not None and type(shell).__name__ == "ZMQInteractiveShell"
+
+
+def on_terminal(stream: TextIO | None = None) -> bool:
+    """Whether a person watches `stream` (default stderr): a terminal, or a Jupyter kernel.
+
+    Long calls show progress by default only then, never in pipes or log files.
+    """
+    stream = sys.stderr if stream is None else stream
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty and isatty()) or in_jupyter()
 
 
 def phase(text: str, stream: TextIO | None = None) -> None:

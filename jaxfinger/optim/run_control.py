@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -75,10 +74,7 @@ class RunControl:
     @property
     def show_progress(self) -> bool:
         """Whether progress is printed: `progress`, or (None) a terminal or Jupyter."""
-        if self.progress is not None:
-            return self.progress
-        isatty = getattr(sys.stderr, "isatty", None)
-        return bool(isatty and isatty()) or progress_lib.in_jupyter()
+        return progress_lib.on_terminal() if self.progress is None else self.progress
 
     def checkpoint_path(self, stage_name: str) -> str | None:
         """`checkpoint_dir/<stage>.npz`, or None without checkpoints."""

@@ -309,7 +309,7 @@ def sweep(
     chunk_size: int = 1024,
     out: str | os.PathLike | None = None,
     resume: bool = False,
-    show_progress: bool = False,
+    show_progress: bool | None = None,
     callback: Callable[[int, int], None] | None = None,
 ) -> SweepResult:
     """Evaluate `metrics` at every point of `axes` for every controller.
@@ -327,7 +327,8 @@ def sweep(
       chunk_size: rollouts per compiled call (bounded memory).
       out: folder for the chunk files (resumable), `sweep.csv` and `sweep.npz`.
       resume: continue the sweep in `out` from its finished chunks.
-      show_progress: a progress line on stderr per chunk.
+      show_progress: a progress line on stderr per chunk (None, the default: when stderr is a
+        terminal or in Jupyter, never in pipes; False: never).
       callback: `callback(chunks_done, chunks_total)` after every chunk (e.g. to stop).
 
     Returns:
@@ -400,6 +401,8 @@ def sweep(
     values = {m: np.full(n_rows, np.nan) for m in metrics}
     diverged = np.zeros(n_rows, bool)
     t_div = np.full(n_rows, np.nan)
+    if show_progress is None:
+        show_progress = progress.on_terminal()
     bar = progress.Progress(len(plan), desc="sweep") if show_progress else None
     data_axes = {
         "plant": {
