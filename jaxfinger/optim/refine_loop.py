@@ -41,10 +41,18 @@ class Program(NamedTuple):
 
 
 class _RefineProgress(progress_lib.Progress):
-    """The PSO progress line, labelled for refinement (best and current true cost)."""
+    """The PSO progress line, labelled for refinement: the best and the current iterate's true
+    cost on the batch that selects the iterate (validation, or training without one)."""
+
+    def __init__(self, *args, criterion: str = "training", **kwargs):
+        super().__init__(*args, **kwargs)
+        self.criterion = criterion
 
     def line(self, iteration: int, best: float, mean: float) -> str:
-        return super().line(iteration, best, mean).replace("  mean ", "  current ", 1)
+        text = super().line(iteration, best, mean)
+        return text.replace(" best ", f" best {self.criterion} ", 1).replace(
+            "  mean ", "  current ", 1
+        )
 
 
 class RefineLoop:
@@ -118,7 +126,7 @@ class RefineLoop:
         self.y, self.opt_state = new_y, new_state
         self.done = k + 1
         self.last_info.update(
-            cost=value, true_cost=true_value, grad_norm=gnorm, best=self.best_cost
+            cost=value, true_cost=true_value, grad_norm=gnorm, best=self.best_cost, selection=select
         )
         return False
 
@@ -126,12 +134,17 @@ class RefineLoop:
         """Runs the steps from `start` (checkpoints at `path`, if any, every `every` steps and
         at the end), then evaluates the last iterate; the seconds it took."""
         n_steps = self.prog.n_steps
-        bar = _RefineProgress(total=n_steps, desc="refine", start=self.start) if progress else None
+        criterion = "training" if self.prog.ev.validation is None else "validation"
+        bar = (
+            _RefineProgress(total=n_steps, desc="refine", start=self.start, criterion=criterion)
+            if progress
+            else None
+        )
         self.done = self.start
 
         def report(k: int) -> None:
             if bar is not None:
-                bar.update(k, self.best_cost, self.last_info["true_cost"])
+                bar.update(k, self.best_cost, self.last_info["selection"])
             if callback is not None:
                 callback(k, dict(self.last_info))
 

@@ -196,6 +196,7 @@ class Refine:
                     message=facts["message"],
                     details={"skipped": True, **facts},
                 )
+        run.phase("tune: refinement (compiling the gradient; choosing the gradient estimate)")
         callback = None if run.callback is None else (lambda k, info: run.callback("refine", k))
         judge = ctx.training if ctx.validation is None else ctx.validation
         path = run.checkpoint_path("refine")

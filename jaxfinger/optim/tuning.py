@@ -251,10 +251,9 @@ def tune(
     reports: dict[str, StageReport] = ctx.reports
     gains = problem.base_gains
     for stage in stages:
-        if isinstance(stage, Refine):
-            run.phase("tune: refinement (compiling the gradient; choosing the gradient estimate)")
         reports[stage.name] = run_stage(stage, ctx, gains)
         gains = reports[stage.name].gains
+        run.phase(f"tune: {stage.name}: {reports[stage.name].message}")
     return finish(
         problem, stages, reports, training, hold_b, settings, seeds, key, n_devices, run, t0
     )
