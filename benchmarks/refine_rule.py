@@ -57,6 +57,7 @@ def main(argv=None) -> int:
     from jaxfinger.io import provenance
     from jaxfinger.optim.stages import StageContext, converged
 
+    commit = _commit()  # the code this run measures (at its start)
     rows = []
     for name in args.problems.split(","):
         ctrl, plant, per_joint, n_p, n_it = PROBLEMS[name]
@@ -135,12 +136,6 @@ def main(argv=None) -> int:
         if kept
         else None,
     }
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-        ).stdout.strip()
-    except OSError:
-        commit = None
     record = {
         "benchmark": "refine_rule",
         "command": " ".join([sys.executable, *sys.argv]),
@@ -158,6 +153,16 @@ def main(argv=None) -> int:
     provenance.atomic_write_json(args.out, record)
     print(json.dumps(summary, indent=1))
     return 0
+
+
+def _commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        )
+    except OSError:
+        return None
+    return out.stdout.strip() or None
 
 
 def _validation(problem, res):
