@@ -115,6 +115,14 @@ class TuneResult:
     def _repr_markdown_(self) -> str:
         return self.summary()
 
+    def __repr__(self) -> str:
+        c = self.cost
+        return (
+            f"TuneResult({self.problem.describe()}; result {self.selected}; training cost "
+            f"{c.train:.6g}, held out {c.holdout:.6g} ± {c.holdout_se:.2g}; stages "
+            f"{list(self.stages)})"
+        )
+
     def save(
         self, out, *, provenance: dict | None = None, t_start: float | None = None, reference=None
     ) -> list:
