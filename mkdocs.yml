@@ -89,6 +89,7 @@ nav:
       - jaxfinger.controllers: api/controllers.md
       - jaxfinger.sim: api/sim.md
       - jaxfinger.optim: api/optim.md
+      - jaxfinger.identify: api/identify.md
       - jaxfinger.scale: api/scale.md
       - jaxfinger.io: api/io.md
       - jaxfinger.plotting: api/plotting.md

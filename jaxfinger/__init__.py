@@ -13,6 +13,7 @@ The layers, bottom up (each imports only the ones below it):
     controllers/  the Controller interface, the observer, one file per control law, registry
     sim/          SimConfig, scenarios and batches, the rollout scan, metrics, objectives
     optim/        search spaces, PSO, gradient refinement, the host-loop driver, tuning
+    identify/     recordings, fitting a plant to them (Levenberg-Marquardt), uncertainty
     scale/        device sharding
     plotting/     matplotlib figures (no computation)
     paper/        the paper's experiments, claims and report (the library knows nothing of it)
@@ -80,6 +81,9 @@ _LAZY = {
     "refine": ("jaxfinger.optim.refine", None),
     "tuning": ("jaxfinger.optim.tuning", None),
     "tune": ("jaxfinger.optim.tuning", "tune"),
+    "identify": ("jaxfinger.identify", None),
+    "Recording": ("jaxfinger.identify.recording", "Recording"),
+    "Identification": ("jaxfinger.identify.result", "Identification"),
     "sharding": ("jaxfinger.scale.sharding", None),
     "distributed": ("jaxfinger.scale.distributed", None),
     "sensitivity": ("jaxfinger.scale.sensitivity", "sensitivity"),

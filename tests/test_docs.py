@@ -152,7 +152,18 @@ def test_every_public_module_has_an_api_entry():
 
 @pytest.mark.parametrize(
     "package",
-    ["controllers", "dynamics", "optim", "sim", "scale", "io", "plotting", "paper", "cli"],
+    [
+        "controllers",
+        "dynamics",
+        "optim",
+        "identify",
+        "sim",
+        "scale",
+        "io",
+        "plotting",
+        "paper",
+        "cli",
+    ],
 )
 def test_every_public_name_of_a_subpackage_has_an_api_entry(package):
     module = importlib.import_module(f"jaxfinger.{package}")

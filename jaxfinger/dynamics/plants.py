@@ -7,6 +7,7 @@ serves the presets of either model (`models.get`: `get("finger_tendon")` is a `T
     plant = jf.plants.finger()               # 1-joint finger-scale preset (the default)
     plant3 = jf.plants.finger3()             # 3-joint planar finger (MCP, PIP, DIP)
     tendon = jf.plants.get("finger_tendon")  # a tendon-space preset
+    plant = jf.plants.load("ident/plant.json")  # a plant file (`jf.plants.save`, identify)
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from .joint_presets import (
     liu,
 )
 from .models import TENDON_PRESETS, get
+from .plant_files import load, save
 
 __all__ = [
     "PRESETS",
@@ -55,11 +57,13 @@ __all__ = [
     "inertia_matrix",
     "is_rigid",
     "liu",
+    "load",
     "n_joints",
     "nominal_inertia",
     "passive_link_torque",
     "potential_gravity",
     "rest_state",
+    "save",
     "scale_inertia",
     "tendon_torque",
 ]
