@@ -42,6 +42,7 @@ class Identification:
     correlation: np.ndarray  # (p, p)
     covariance: np.ndarray  # (P, P) of the unknowns z (log values, then initial states)
     initial_states: tuple  # per recording: {"q", "qd", "theta", "thetad"} at t_0
+    fitted: tuple  # per recording: {"q": (N, n), "theta": (N, m)} the identified response
     rms: dict  # signal -> residual RMS (rad)
     noise: dict  # signal -> noise level estimated from the data (rad)
     validation_rms: dict  # signal -> RMS on held-out recordings (rad); {} without
@@ -91,6 +92,13 @@ class Identification:
             for sig, arr in rec.signals().items():
                 noise.setdefault(sig, []).append(uncertainty.noise_level(arr))
         labels = lay.labels() + [f"x0[{j}]" for j in range(lay.size - p)]
+        fits, i = [], 0
+        for rec in recordings:
+            one = {}
+            for sig, arr in rec.signals().items():
+                one[sig] = arr + sol.residual[i : i + arr.size].reshape(arr.shape)
+                i += arr.size
+            fits.append(one)
         return cls(
             plant_name=name,
             plant=fitted,
@@ -104,6 +112,7 @@ class Identification:
             correlation=corr,
             covariance=cov.cov,
             initial_states=states,
+            fitted=tuple(fits),
             rms=uncertainty.rms_per_signal(sol.residual, recordings),
             noise={k: float(np.mean(v)) for k, v in noise.items()},
             validation_rms={},
