@@ -65,6 +65,7 @@ nav:
       - Corrections to the paper: paper_corrections.md
       - Controllers and your own: controllers.md
       - Tuning: tuning.md
+      - System identification: identification.md
       - Sweeps and sensitivities: sweeps.md
       - The tendon finger: tendons.md
       - Command line: cli.md

@@ -257,3 +257,15 @@ def test_the_open_loop_matches_the_tendon_plants_own_open_loop():
         ("link.link_damping", 1),
         ("tendon_stiffness", m),
     ]
+
+
+def test_finite_difference_jacobians_reach_the_same_fit(experiment):
+    plant, rec = experiment[0], _noisy(experiment, 10).segment(0, 200)
+    auto = jf.identify(plant, rec, free=("tendon_stiffness", "link_damping"))
+    fd = jf.identify(
+        plant, rec, free=("tendon_stiffness", "link_damping"), jacobian="finite_differences"
+    )
+    for name in auto.free:
+        assert np.all(np.abs(fd.values[name] - auto.values[name]) < 0.05 * auto.std[name]), name
+    with pytest.raises(ValueError, match="jacobian must be"):
+        jf.identify(plant, rec, free=("tendon_stiffness",), jacobian="central")

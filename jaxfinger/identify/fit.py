@@ -115,6 +115,7 @@ def identify(
     validation=(),
     progress=None,
     name: str | None = None,
+    jacobian: str = "autodiff",
 ) -> Identification:
     """Fit the free fields of `plant` to recordings by output error (Levenberg–Marquardt).
 
@@ -134,6 +135,9 @@ def identify(
         (the identified plant fixed), and their residual RMS is reported.
       progress: `callable(iteration, cost, lambda)` after each LM iteration, or None.
       name: the plant's name for the files (default: the preset name, or the type's name).
+      jacobian: `"autodiff"` (`jax.jacfwd`, default) or `"finite_differences"` (forward
+        differences, one rollout per unknown per Jacobian: MuJoCo sysid's method, kept for
+        comparison).
 
     Returns:
       An `Identification` (`.plant`, `.values`, `.std`, `.ci95`, `.correlation`, `.rms`, ...).
@@ -141,6 +145,8 @@ def identify(
     Raises:
       ValueError: one line: an unknown field, a recording of the wrong size, a bad start.
     """
+    if jacobian not in ("autodiff", "finite_differences"):
+        raise ValueError(f"jacobian must be 'autodiff' or 'finite_differences', got {jacobian!r}")
     if isinstance(plant, str):
         name = name or plant
     plant = models.as_plant(plant)
@@ -167,12 +173,17 @@ def identify(
     lower, upper = parameters.z_bounds(lay, dict(bounds or {}))
     res_fn, jac_fn = _compiled(lay, metas, integrator)
     plant_data = jax.tree_util.tree_map(jnp.asarray, plant)
+
+    def res(z):
+        return res_fn(jnp.asarray(z), plant_data, data)
+
+    def jac(z):
+        if jacobian == "autodiff":
+            return jac_fn(jnp.asarray(z), plant_data, data)
+        return _forward_differences(res, z)
+
     t0 = time.perf_counter()
-    sol = lm.solve(
-        lambda z: jac_fn(jnp.asarray(z), plant_data, data),
-        lambda z: res_fn(jnp.asarray(z), plant_data, data),
-        z0, lower, upper, options, progress,
-    )  # fmt: skip
+    sol = lm.solve(jac, res, z0, lower, upper, options, progress)
     wall = time.perf_counter() - t0
     cov = uncertainty.covariance(sol.jacobian, sol.residual)
     uncertainty.warn_unidentifiable(lay.labels(), cov.unidentifiable, cov.condition)
@@ -183,6 +194,19 @@ def identify(
     if validation:
         ident = ident.with_validation(_validate(fitted, validation, m, rigid, metas, integrator))
     return ident
+
+
+def _forward_differences(res, z):
+    """`(J, r)` by forward differences: `p + 1` rollouts, step `sqrt(eps) max(1, |z_i|)`."""
+    z = np.asarray(z, float)
+    r = np.asarray(res(z))
+    cols = []
+    for i in range(z.size):
+        h = np.sqrt(np.finfo(float).eps) * max(1.0, abs(z[i]))
+        zp = z.copy()
+        zp[i] += h
+        cols.append((np.asarray(res(zp)) - r) / h)
+    return np.stack(cols, axis=1), r
 
 
 def _validate(fitted, validation, m: int, rigid: bool, metas: tuple, integrator: str) -> dict:

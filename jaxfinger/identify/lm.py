@@ -6,7 +6,7 @@ Minimises `0.5 |r(z)|^2`. Each iteration solves the damped Gauss–Newton step
 
 projects `z + dz` onto the box, and accepts it when the actual reduction of the cost is a
 positive share `rho` of the one the linear model predicted; `lambda` then shrinks by
-`max(1/3, 1 - (2 rho - 1)^3)`, else it grows by `nu` (2, doubling on each refusal): Nielsen's
+`max(shrink, 1 - (2 rho - 1)^3)`, else it grows by `nu` (2, doubling on each refusal): Nielsen's
 trust-region update (H. B. Nielsen, "Damping parameter in Marquardt's method", IMM-REP-1999-05;
 Madsen, Nielsen & Tingleff, "Methods for non-linear least squares problems", 2004, sec. 3.2).
 
@@ -37,13 +37,18 @@ class Options(NamedTuple):
       xtol: stop when a step is below `xtol (|z| + xtol)`.
       gtol: stop when every column of J is this close to orthogonal to r (cosine).
       lambda0: initial damping, relative to `diag(J^T J)`.
+      shrink: the least factor by which an accepted step shrinks the damping (Nielsen: 1/3).
+        The defaults (small start, fast shrink) measured on `finger3`'s 12 parameters: 7
+        iterations where `lambda0=1e-3`, `shrink=1/3` took 39 (the damping then dominated
+        the weakly determined directions for dozens of iterations).
     """
 
     max_iterations: int = 50
     ftol: float = 1e-10
     xtol: float = 1e-10
     gtol: float = 1e-10
-    lambda0: float = 1e-3
+    lambda0: float = 1e-5
+    shrink: float = 0.1
 
 
 class Solution(NamedTuple):
@@ -116,7 +121,7 @@ def solve(
             z, cost = z_new, cost_new
             J, r = (np.asarray(a, float) for a in jac(z))
             history.append(cost)
-            lam *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
+            lam *= max(options.shrink, 1 - (2 * rho - 1) ** 3)
             nu = 2.0
             if progress is not None:
                 progress(it, cost, lam)
