@@ -269,3 +269,28 @@ def test_finite_difference_jacobians_reach_the_same_fit(experiment):
         assert np.all(np.abs(fd.values[name] - auto.values[name]) < 0.05 * auto.std[name]), name
     with pytest.raises(ValueError, match="jacobian must be"):
         jf.identify(plant, rec, free=("tendon_stiffness",), jacobian="central")
+
+
+def test_a_tendon_plant_is_identified_too():
+    tp = jf.plants.get("finger_tendon")
+    m = jf.tendons.n_tendons(tp)
+    true = tp._replace(
+        tendon_stiffness=tp.tendon_stiffness * 1.2,
+        link=tp.link._replace(link_damping=tp.link.link_damping * 1.3),
+    )
+    st0 = jf.tendons.rest_state(true, jnp.asarray([0.5]), jnp.zeros(1))
+    hold = np.asarray(jf.tendons.tension(true, st0) * true.pulley_radius)  # N m per motor
+    t = np.arange(300) * 1e-3
+    shape = np.stack([jf.identify.multisine(t, 1, 40, 12, 1.0, j / m) for j in range(m)], 1)
+    tau = hold * (1 + 0.2 * shape)
+    q, _ = response.angles(true, st0, jnp.asarray(tau), 1e-3, 2)
+    noise = NOISE * np.asarray(jax.random.normal(jax.random.PRNGKey(0), q.shape))
+    free = ("tendon_stiffness", "link_damping")
+    ident = jf.identify(tp, Recording(t, tau, np.asarray(q) + noise), free, shared=free[:1])
+    assert ident.converged
+    for name, truth in (
+        ("tendon_stiffness", true.tendon_stiffness),
+        ("link_damping", true.link.link_damping),
+    ):
+        assert np.all(np.abs(ident.values[name] - np.asarray(truth)) < 3 * ident.std[name]), name
+    assert ident.plant.link.link_damping == pytest.approx(ident.values["link_damping"])
