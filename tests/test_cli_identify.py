@@ -40,7 +40,7 @@ def test_identify_writes_its_files_and_a_plant_that_loads(run_csv, tmp_path, cap
     assert abs(ks["value"][0] - 6.0) < 3 * ks["std"][0]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete"
-    assert set(manifest["files"]) >= {"identified.json", "plant.json", "summary.md"}
+    assert set(manifest["files"]) >= {"identified.json", "plant.json", "summary.md", "fit.png"}
     plant = jf.plants.load(out / "plant.json")
     assert float(plant.tendon_stiffness[0]) == pytest.approx(ks["value"][0])
     assert "| tendon_stiffness[0] |" in (out / "summary.md").read_text()

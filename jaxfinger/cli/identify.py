@@ -14,6 +14,7 @@ optionally `theta_0..`, `qd_0..`). Writes into `--out` (default `ident/`):
   provenance;
 - `plant.json`: the whole identified plant (`jf.plants.load`, `--plant-file` here);
 - `summary.md`: the table of the parameters and the fit, in words;
+- `fit.png`: measured against identified angles, with the residuals;
 - `manifest.json` (as `tune`'s): a folder holding a result set needs `--force`.
 
 Bad input (a missing column, non-uniform `t`, a NaN, the wrong joint count, an unknown
@@ -138,6 +139,10 @@ def run(args) -> int:
         summary = os.path.join(out, "summary.md")
         files.atomic_write_text(summary, _summary(ident, args, time.perf_counter() - t0))
         produced.append("summary.md")
+        from ..plotting.identification import plot_fit
+
+        plot_fit(recs, ident, os.path.join(out, "fit.png"))
+        produced.append("fit.png")
         status = "complete"
     except KeyboardInterrupt:
         print(f"{PROG} identify: interrupted; nothing half-written in {out}", file=sys.stderr)

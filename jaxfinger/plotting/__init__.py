@@ -3,6 +3,7 @@
 Importing this package imports matplotlib; the rest of jaxfinger never does.
 """
 
+from .identification import fit_figure, plot_fit
 from .maps import plot_sweep, plot_tornado, sweep_figure, tornado_figure
 from .style import CONTROLLER_COLORS, DPI, controller_color, save_figure
 from .tendons import tension_figure
@@ -21,9 +22,11 @@ __all__ = [
     "DPI",
     "controller_color",
     "disturbance_figure",
+    "fit_figure",
     "fitness_figure",
     "parameters_figure",
     "plot_fitness",
+    "plot_fit",
     "plot_parameters",
     "plot_refinement",
     "plot_sweep",
