@@ -294,3 +294,16 @@ def test_a_tendon_plant_is_identified_too():
     ):
         assert np.all(np.abs(ident.values[name] - np.asarray(truth)) < 3 * ident.std[name]), name
     assert ident.plant.link.link_damping == pytest.approx(ident.values["link_damping"])
+
+
+def test_a_second_fit_of_the_same_shapes_compiles_nothing(experiment):
+    plant = experiment[0]
+    free = ("tendon_damping",)
+    rec = _noisy(experiment, 11)
+    first = jf.identify(plant, rec, free=free)
+    lay = parameters.layout(plant, free, (), 1, 1, False)
+    res_fn, jac_fn = fit._compiled(lay, ((rec.dt, first.substeps, False),), "rk4")
+    sizes = (res_fn._cache_size(), jac_fn._cache_size())
+    other = plant._replace(link_damping=plant.link_damping * 2)  # another plant, same shapes
+    jf.identify(other, _noisy(experiment, 12), free=free)
+    assert (res_fn._cache_size(), jac_fn._cache_size()) == sizes == (1, 1)
