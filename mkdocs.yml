@@ -65,6 +65,7 @@ nav:
       - Corrections to the paper: paper_corrections.md
       - Controllers and your own: controllers.md
       - Tuning: tuning.md
+      - System identification: identification.md
       - Sweeps and sensitivities: sweeps.md
       - The tendon finger: tendons.md
       - Command line: cli.md
@@ -89,6 +90,7 @@ nav:
       - jaxfinger.controllers: api/controllers.md
       - jaxfinger.sim: api/sim.md
       - jaxfinger.optim: api/optim.md
+      - jaxfinger.identify: api/identify.md
       - jaxfinger.scale: api/scale.md
       - jaxfinger.io: api/io.md
       - jaxfinger.plotting: api/plotting.md
