@@ -63,6 +63,8 @@ _LAZY = {
     "stages": ("jaxfinger.optim.stages", None),
     "simulate": ("jaxfinger.sim.rollout", "simulate"),
     "value_and_grad": ("jaxfinger.sim.gradients", "value_and_grad"),
+    "linearize": ("jaxfinger.sim.linearize", "linearize"),
+    "LinearModel": ("jaxfinger.sim.linearize", "LinearModel"),
     "controllers": ("jaxfinger.controllers", None),
     "dynamics": ("jaxfinger.dynamics", None),
     "integrators": ("jaxfinger.dynamics.integrators", None),
