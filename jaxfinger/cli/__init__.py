@@ -4,6 +4,7 @@
     jaxfinger simulate --controller ndo_nftsm --scenario gaussian_noise --out run.npz --plot run.png
     jaxfinger reproduce --out results/ [--quick] [--plant finger] [--seed 0] [--seeds 10]
     jaxfinger tune --controller ndo_nftsm [--robust] [--particles 20] [--iterations 30] [--out DIR]
+    jaxfinger export --plant finger3 --mjcf finger3.xml
 
 One module per subcommand (`simulate`, `reproduce`, `tune`), each with `add_parser(subparsers)`
 (setting `func`) and `run(args) -> int`; `common` holds what they share. `main` parses, applies
@@ -56,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Imported here, not at the top: `main` has its signal handlers in place by now, so a
     # Ctrl-C during these imports (numpy, about 0.2 s) is one line and 130, not a traceback.
     from .. import __version__
-    from . import reproduce, simulate, sweep, tune
+    from . import export, reproduce, simulate, sweep, tune
 
     parser = Parser(
         prog=PROG,
@@ -64,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for command in (simulate, reproduce, tune, sweep):
+    for command in (simulate, reproduce, tune, sweep, export):
         sub = command.add_parser(subparsers)
         add_common_options(sub)
         if command in (tune, sweep):

@@ -2,7 +2,8 @@
 
 One public module for what lives in three: the model (`Plant`, `PlantState`, paper eqs. 1-2:
 `joint_plant`), the presets (`finger`, `finger3`, `liu`: `joint_presets`) and `get`, which
-serves the presets of either model (`models.get`: `get("finger_tendon")` is a `TendonPlant`).
+serves the presets of either model (`models.get`: `get("finger_tendon")` is a `TendonPlant`);
+`to_mjcf` writes any of them as a MuJoCo model (`mjcf`).
 
     plant = jf.plants.finger()               # 1-joint finger-scale preset (the default)
     plant3 = jf.plants.finger3()             # 3-joint planar finger (MCP, PIP, DIP)
@@ -36,6 +37,7 @@ from .joint_presets import (
     finger3,
     liu,
 )
+from .mjcf import to_mjcf
 from .models import TENDON_PRESETS, get
 
 __all__ = [
@@ -62,4 +64,5 @@ __all__ = [
     "rest_state",
     "scale_inertia",
     "tendon_torque",
+    "to_mjcf",
 ]
