@@ -90,17 +90,27 @@ def _obs0():
     return jf.controllers.Observation(0.0, z + Q, z, z + Q, z, z)
 
 
-def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop):
+# Robust-tuned NDO-ERLSMC gains (docs/benchmarks/search_boxes.json, run wide/0): the linearised
+# closed loop is unstable (|z| = 1.005, the reaching law's boundary-layer slope eps/delta and k
+# against the 36 Hz tendon mode), the nonlinear loop settles on a small limit cycle instead.
+TUNED_ERL = {"c": 100.10199737548828, "k": 116.93673706054688, "K": 105.30911254882812}
+
+
+@pytest.mark.parametrize("tuned", [False, True], ids=["table1_decays", "tuned_grows"])
+def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop, tuned):
     """A 10 urad perturbation of the nonlinear closed loop (0.4 s): it follows `A^k dx0` and its
-    dominant modal coordinate `(V^-1 dx_k)_i` decays like `|z_i|^k`, `z_i` the slowest pole (a
-    complex pair of period 0.6 s here, so the norm itself does not show an envelope yet)."""
-    _, _, cl = erl_loop
+    dominant modal coordinate `(V^-1 dx_k)_i` decays (Table 1) or grows (tuned) like `|z_i|^k`,
+    `z_i` the pole of largest modulus (Table 1: a complex pair of period 0.6 s, so the norm
+    itself does not show an envelope yet)."""
+    ctrl = jf.controllers.get("ndo_erlsmc")
+    gains = ctrl.default_gains._replace(**TUNED_ERL) if tuned else ctrl.default_gains
+    cl = jf.linearize(plant, ctrl, gains, at=Q) if tuned else erl_loop.closed
     z, v = np.linalg.eig(cl.A)
     i = int(np.argmax(np.abs(z)))
-    ctrl = jf.controllers.get("ndo_erlsmc")
     cfg = lin.resolve_config(plant)
-    step = lin.closed_loop_step(plant, ctrl, ctrl.default_gains, jnp.full(1, Q), cfg)
-    cs_type = type(ctrl.init(ctrl.default_gains, None, _obs0()))
+    gains = jax.tree_util.tree_map(jnp.asarray, gains)
+    step = lin.closed_loop_step(plant, ctrl, gains, jnp.full(1, Q), cfg)
+    cs_type = type(ctrl.init(gains, None, _obs0()))
     x_eq = jnp.asarray(cl.x0)
 
     def body(x, _):
@@ -121,7 +131,10 @@ def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop):
     modal = np.abs(np.linalg.solve(v, dx.T)[i])  # (400,)
     rate = (modal[-1] / modal[99]) ** (1 / 300)
     assert abs(rate - abs(z[i])) < 1e-5, (rate, abs(z[i]))
-    assert abs(z[i]) < 1 and modal[-1] < 0.2 * modal[0]  # it decays, and visibly
+    if tuned:
+        assert abs(z[i]) > 1 and modal[-1] > 3 * modal[99]  # it grows, and visibly
+    else:
+        assert abs(z[i]) < 1 and modal[-1] < 0.2 * modal[0]  # it decays, and visibly
 
 
 def test_refuses_switching_laws_and_tendon_plants(plant):

@@ -19,8 +19,10 @@ With `z = exp(j w T)` (`T` the control period, `0 < w < pi / T`):
 closed loop is stable iff `det(I + L)` encircles the origin correctly, the critical point is
 `L = -1`). For one joint:
 
-- gain margin `GM = 1 / |L(w180)|` at the phase crossover (`L` real and negative; the smallest
-  over crossovers, `inf` if none), in dB `20 log10 GM`;
+- gain margins from the phase crossovers `w180` (`L` real and negative): `1 / |L(w180)|`;
+  the upper margin is the smallest of them above 1 (the factor the loop gain may grow by;
+  `inf` if none), the lower margin the largest below 1 (the factor it may shrink by, where
+  the low-frequency loop gain of the observer and integrators is large; 0 if none);
 - phase margin `PM = 180 deg + arg L(wc)` at the gain crossover `|L(wc)| = 1` (the smallest);
 - sensitivity peak `Ms = max_w |1 / (1 + L)|` (`1/Ms` is the distance of `L` to -1).
 
@@ -67,8 +69,11 @@ class Analysis(NamedTuple):
     wn: np.ndarray  # (nx,) rad/s, natural frequencies of ln(z) / T
     damping: np.ndarray  # (nx,) damping ratios
     spectral_radius: float  # max |z|: < 1 is asymptotically stable
-    gain_margin: np.ndarray  # (n,) factor (inf: no phase crossover)
+    stable: bool  # spectral_radius < 1 (margins of an unstable loop mean nothing)
+    gain_margin: np.ndarray  # (n,) upper: factor > 1 the gain may grow by (inf: none)
     gain_margin_freq: np.ndarray  # (n,) rad/s (nan: none)
+    gain_margin_lower: np.ndarray  # (n,) lower: factor < 1 it may shrink by (0: none)
+    gain_margin_lower_freq: np.ndarray  # (n,) rad/s (nan: none)
     phase_margin: np.ndarray  # (n,) deg (inf: no gain crossover)
     phase_margin_freq: np.ndarray  # (n,) rad/s
     ms: float  # sensitivity peak
@@ -151,13 +156,19 @@ def _crossings(w, values):
 
 
 def _margins(w, l):
-    """GM, its frequency, PM (deg), its frequency of one loop `l(w)` (complex, (len(w),))."""
-    gm, wgm, pm, wpm = np.inf, np.nan, np.inf, np.nan
+    """Upper GM and its frequency, lower GM and its frequency, PM (deg) and its frequency of one
+    loop `l(w)` (complex, (len(w),))."""
+    gm, wgm, gm_low, wgm_low, pm, wpm = np.inf, np.nan, 0.0, np.nan, np.inf, np.nan
     k, frac = _crossings(w, l.imag)
     for ki, fi in zip(k, frac, strict=True):
         re = l.real[ki] + fi * (l.real[ki + 1] - l.real[ki])
-        if re < 0 and 1.0 / -re < gm:
-            gm, wgm = 1.0 / -re, w[ki] + fi * (w[ki + 1] - w[ki])
+        if re >= 0:
+            continue
+        wi = w[ki] + fi * (w[ki + 1] - w[ki])
+        if 1.0 < 1.0 / -re < gm:
+            gm, wgm = 1.0 / -re, wi
+        elif gm_low < 1.0 / -re <= 1.0:
+            gm_low, wgm_low = 1.0 / -re, wi
     k, frac = _crossings(w, np.log(np.abs(l)))
     for ki, fi in zip(k, frac, strict=True):
         li = l[ki] + fi * (l[ki + 1] - l[ki])
@@ -165,7 +176,7 @@ def _margins(w, l):
         phase = phase - 360.0 if phase > 180.0 else phase
         if abs(phase) < abs(pm):
             pm, wpm = phase, w[ki] + fi * (w[ki + 1] - w[ki])
-    return gm, wgm, pm, wpm
+    return gm, wgm, gm_low, wgm_low, pm, wpm
 
 
 def analyse(plant, controller, gains=None, *, at, config=None, n_freq: int = 20000) -> Analysis:
@@ -182,7 +193,7 @@ def analyse(plant, controller, gains=None, *, at, config=None, n_freq: int = 200
     n = g.shape[-1]
     eye = np.eye(n)
     sens = np.linalg.svd(np.linalg.inv(eye - g), compute_uv=False)[:, 0]  # (I + L)^-1, L = -G
-    out = np.full((4, n), np.nan)
+    out = np.full((6, n), np.nan)
     for i in range(n):
         o = [j for j in range(n) if j != i]
         li = g[:, i, i]
@@ -195,5 +206,5 @@ def analyse(plant, controller, gains=None, *, at, config=None, n_freq: int = 200
     order = np.argsort(-np.abs(z))
     return Analysis(
         z[order], wn[order], zeta[order], float(np.max(np.abs(z))),
-        out[0], out[1], out[2], out[3], float(np.max(sens)), float(w[np.argmax(sens)]),
+        bool(np.max(np.abs(z)) < 1), *out, float(np.max(sens)), float(w[np.argmax(sens)]),
     )  # fmt: skip
