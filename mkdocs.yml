@@ -67,6 +67,7 @@ nav:
       - Tuning: tuning.md
       - Sweeps and sensitivities: sweeps.md
       - The tendon finger: tendons.md
+      - "Control analysis: margins, MuJoCo": control.md
       - Command line: cli.md
       - Scaling out: scaling.md
       - Performance: performance.md

@@ -7,7 +7,10 @@ For Table 1 gains and for the robust-tuned gains of `docs/benchmarks/search_boxe
 `jf.linearize` and recorded with the reason; NA-SMC is analysed with the boundary layer
 `phi = jf.tuning.NFTSM_BOUNDARY_LAYER` (0.01) in place of its sign term.
 
-    python benchmarks/margins.py --out docs/benchmarks/margins.json
+    python benchmarks/margins.py --out docs/benchmarks/margins.json --page docs/control.md
+
+`--page` rewrites the table between the `margins-table` markers of that page from the JSON
+(`table`), so the page's numbers are the JSON's (tests/test_linearize.py checks it).
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ def _row(plant, name, gains, q):
         return {"refused": str(err)}
     slow = [
         {"z_abs": float(abs(z)), "z_angle": float(np.angle(z)), "wn": float(w), "zeta": float(c)}
-        for z, w, c in zip(res.poles[:4], res.wn[:4], res.damping[:4], strict=True)
+        for z, w, c in zip(res.poles[:8], res.wn[:8], res.damping[:8], strict=True)
     ]
     gm, low = float(res.gain_margin[0]), float(res.gain_margin_lower[0])
     return {
@@ -66,9 +69,50 @@ def _row(plant, name, gains, q):
     }
 
 
+BEGIN, END = "<!-- margins-table: begin -->", "<!-- margins-table: end -->"
+
+
+def _num(x, fmt):
+    x = float(x) if isinstance(x, str) else x  # the JSON writes non-finite numbers as strings
+    return "—" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, fmt)
+
+
+def table(runs: dict) -> str:
+    """The Markdown table of `margins.json`'s runs (one row per controller, gains, posture)."""
+    lines = [
+        "| controller | gains | q (rad) | max abs(z) | its pole: wn (rad/s), zeta | GM (dB) "
+        "| lower GM (dB) | PM (deg) @ rad/s | Ms |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for key, r in runs.items():
+        name, which, q = key.split("/")
+        head = f"| `{name}` | {which} | {q[2:]} "
+        if "refused" in r:
+            lines.append(head + "| refused: no linearisation (switching law) | | | | | |")
+            continue
+        p = r["slowest_poles"][0]
+        rho = r["spectral_radius"]
+        note = "" if r["stable"] else " (marginal)" if abs(rho - 1) < 1e-9 else " (unstable)"
+        lines.append(
+            head + f"| {rho:.6f}{note} "
+            f"| {p['wn']:.3g}, {_num(p['zeta'], '.3f')} | {_num(r['gain_margin_db'], '.1f')} "
+            f"| {_num(r['gain_margin_lower_db'], '.1f')} "
+            f"| {r['phase_margin_deg']:.1f} @ {r['phase_margin_freq']:.0f} | {r['ms']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def write_page(page: pathlib.Path, runs: dict) -> None:
+    """Replace the table between `BEGIN` and `END` of `page`."""
+    text = page.read_text(encoding="utf-8")
+    start, stop = text.index(BEGIN) + len(BEGIN), text.index(END)
+    page.write_text(text[:start] + "\n" + table(runs) + "\n" + text[stop:], encoding="utf-8")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=None)
+    parser.add_argument("--page", default=None, help="rewrite this page's margins table")
     args = parser.parse_args(argv)
     plant = jf.plants.finger()
     runs = {}
@@ -106,6 +150,8 @@ def main(argv=None) -> int:
         from jaxfinger.io.provenance import atomic_write_json
 
         atomic_write_json(args.out, out)
+    if args.page:
+        write_page(pathlib.Path(args.page), runs)
     return 0
 
 

@@ -187,3 +187,17 @@ def test_python_control_linearize_and_margin_agree(plant, erl_loop):
     np.testing.assert_allclose(
         [res.gain_margin_freq[0], res.phase_margin_freq[0]], [wg, wp], rtol=1e-4
     )
+
+
+def test_the_control_page_table_is_the_benchmark_json():
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("bench_margins", root / "benchmarks/margins.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    runs = json.loads((root / "docs/benchmarks/margins.json").read_text())["runs"]
+    page = (root / "docs/control.md").read_text(encoding="utf-8")
+    assert bench.table(runs) in page

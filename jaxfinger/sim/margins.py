@@ -32,8 +32,8 @@ largest singular value of `(I + L)^-1`.
 
 Closed-loop poles are the eigenvalues `z_i` of the linearised closed loop's `A`, with the
 continuous equivalents `s_i = ln(z_i) / T`: natural frequency `wn = |s_i|` rad/s, damping
-`zeta = -Re(s_i) / |s_i|` (poles at `z = 0`, the observer's one-period delays, have none:
-`wn = inf`, `zeta = 1`).
+`zeta = -Re(s_i) / |s_i|` (poles at `z = 0`, the observer's one-period delays: `wn = inf`,
+`zeta = 1`; poles at `z = 1`, neutral directions such as NA-SMC's RBF weights: `zeta = nan`).
 """
 
 from __future__ import annotations
@@ -137,13 +137,16 @@ def frequency_response(model: lin.LinearModel, w) -> np.ndarray:
 
 
 def continuous_poles(z, dt: float):
-    """`(wn, zeta)` of `s = ln(z) / dt` (poles at the origin: `wn = inf`, `zeta = 1`)."""
+    """`(wn, zeta)` of `s = ln(z) / dt`. Poles at the origin `z = 0`: `wn = inf`, `zeta = 1`;
+    poles at `z = 1` (`|s| < 1e-9` rad/s: integrators, neutral directions): `wn = |s|`,
+    `zeta = nan` (undefined)."""
     z = np.asarray(z, complex)
     at_origin = np.abs(z) < 1e-12
     s = np.log(np.where(at_origin, 1.0, z)) / dt
     wn = np.where(at_origin, np.inf, np.abs(s))
-    safe = np.where(np.abs(s) > 0, np.abs(s), 1.0)
-    zeta = np.where(at_origin, 1.0, np.where(np.abs(s) > 0, -s.real / safe, 1.0))
+    neutral = ~at_origin & (np.abs(s) < 1e-9)
+    safe = np.where(neutral | at_origin, 1.0, np.abs(s))
+    zeta = np.where(at_origin, 1.0, np.where(neutral, np.nan, -s.real / safe))
     return wn, zeta
 
 
