@@ -154,8 +154,13 @@ def test_to_control_without_python_control_says_what_to_install(plant, monkeypat
         m.to_control()
 
 
-def test_margins_and_poles_are_consistent(plant):
+def test_margins_and_poles_are_consistent_and_plot(plant, tmp_path):
     res = margins.analyse(plant, "ndo_erlsmc", at=Q, n_freq=4000)
+    from jaxfinger import plotting
+
+    for draw, name in ((plotting.plot_bode, "bode.png"), (plotting.plot_poles, "poles.png")):
+        assert (tmp_path / name).stat().st_size > 0 if draw(res, tmp_path / name) else False
+    assert res.loop_gain.shape == (4000, 1) and res.freq[-1] < np.pi / res.dt
     assert res.spectral_radius < 1
     assert res.gain_margin[0] > 1 and 0 < res.phase_margin[0] < 180
     # Ms >= 1 / (distance of L to -1 at the phase crossover) = 1 / (1 - 1/GM)

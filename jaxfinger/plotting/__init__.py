@@ -3,6 +3,7 @@
 Importing this package imports matplotlib; the rest of jaxfinger never does.
 """
 
+from .control import bode_figure, plot_bode, plot_poles, pole_figure
 from .maps import plot_sweep, plot_tornado, sweep_figure, tornado_figure
 from .style import CONTROLLER_COLORS, DPI, controller_color, save_figure
 from .tendons import tension_figure
@@ -19,15 +20,19 @@ from .tuning import (
 __all__ = [
     "CONTROLLER_COLORS",
     "DPI",
+    "bode_figure",
     "controller_color",
     "disturbance_figure",
     "fitness_figure",
     "parameters_figure",
+    "plot_bode",
     "plot_fitness",
     "plot_parameters",
+    "plot_poles",
     "plot_refinement",
     "plot_sweep",
     "plot_tornado",
+    "pole_figure",
     "refinement_figure",
     "save_figure",
     "sweep_figure",

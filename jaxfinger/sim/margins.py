@@ -78,6 +78,9 @@ class Analysis(NamedTuple):
     phase_margin_freq: np.ndarray  # (n,) rad/s
     ms: float  # sensitivity peak
     ms_freq: float  # rad/s
+    freq: np.ndarray  # (n_freq,) rad/s, the frequency grid
+    loop_gain: np.ndarray  # (n_freq, n) complex, each joint's loop l_i(exp(j w dt))
+    dt: float  # s, control period
 
 
 def loop(plant, controller, gains=None, *, at, config: SimConfig | None = None) -> Loop:
@@ -197,12 +200,14 @@ def analyse(plant, controller, gains=None, *, at, config=None, n_freq: int = 200
     eye = np.eye(n)
     sens = np.linalg.svd(np.linalg.inv(eye - g), compute_uv=False)[:, 0]  # (I + L)^-1, L = -G
     out = np.full((6, n), np.nan)
+    loops = np.empty((w.size, n), complex)
     for i in range(n):
         o = [j for j in range(n) if j != i]
         li = g[:, i, i]
         if o:
             inner = np.linalg.solve(eye[np.ix_(o, o)] - g[:, o][:, :, o], g[:, o, i][..., None])
             li = li + (g[:, i, o][:, None, :] @ inner)[:, 0, 0]
+        loops[:, i] = -li
         out[:, i] = _margins(w, -li)
     z = lp.closed.poles()
     wn, zeta = continuous_poles(z, dt)
@@ -210,4 +215,5 @@ def analyse(plant, controller, gains=None, *, at, config=None, n_freq: int = 200
     return Analysis(
         z[order], wn[order], zeta[order], float(np.max(np.abs(z))),
         bool(np.max(np.abs(z)) < 1), *out, float(np.max(sens)), float(w[np.argmax(sens)]),
+        w, loops, dt,
     )  # fmt: skip
