@@ -206,3 +206,18 @@ def test_the_control_page_table_is_the_benchmark_json():
     runs = json.loads((root / "docs/benchmarks/margins.json").read_text())["runs"]
     page = (root / "docs/control.md").read_text(encoding="utf-8")
     assert bench.table(runs) in page
+
+
+def test_analyse_cli_reports_margins_and_refuses_switching_laws_in_one_line(tmp_path, capsys):
+    from jaxfinger.cli import main
+
+    out = tmp_path / "m.json"
+    assert main(["analyse", "--controller", "ndo_erlsmc", "--at", "0.3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "GM 12.07 dB" in text and "(stable)" in text  # Table 1 at 0.3 rad, as above
+    import json
+
+    assert json.loads(out.read_text())["result"]["stable"] is True
+    assert main(["analyse", "--controller", "ndo_nftsm"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "unbounded slope" in err

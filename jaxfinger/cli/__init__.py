@@ -5,6 +5,7 @@
     jaxfinger reproduce --out results/ [--quick] [--plant finger] [--seed 0] [--seeds 10]
     jaxfinger tune --controller ndo_nftsm [--robust] [--particles 20] [--iterations 30] [--out DIR]
     jaxfinger export --plant finger3 --mjcf finger3.xml
+    jaxfinger analyse --controller ndo_pid --at 0.3 [--gains FILE] [--out margins.json]
 
 One module per subcommand (`simulate`, `reproduce`, `tune`), each with `add_parser(subparsers)`
 (setting `func`) and `run(args) -> int`; `common` holds what they share. `main` parses, applies
@@ -57,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Imported here, not at the top: `main` has its signal handlers in place by now, so a
     # Ctrl-C during these imports (numpy, about 0.2 s) is one line and 130, not a traceback.
     from .. import __version__
-    from . import export, reproduce, simulate, sweep, tune
+    from . import analyse, export, reproduce, simulate, sweep, tune
 
     parser = Parser(
         prog=PROG,
@@ -65,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for command in (simulate, reproduce, tune, sweep, export):
+    for command in (simulate, reproduce, tune, sweep, export, analyse):
         sub = command.add_parser(subparsers)
         add_common_options(sub)
         if command in (tune, sweep):
