@@ -91,11 +91,13 @@ def table(runs: dict) -> str:
             lines.append(head + "| refused: no linearisation (switching law) | | | | | |")
             continue
         p = r["slowest_poles"][0]
+        neutral = np.isnan(float(p["zeta"]))  # z = 1: wn is rounding, zeta undefined
+        pole = "z = 1 (neutral)" if neutral else f"{p['wn']:.3g}, {_num(p['zeta'], '.3f')}"
         rho = r["spectral_radius"]
         note = "" if r["stable"] else " (marginal)" if abs(rho - 1) < 1e-9 else " (unstable)"
         lines.append(
             head + f"| {rho:.6f}{note} "
-            f"| {p['wn']:.3g}, {_num(p['zeta'], '.3f')} | {_num(r['gain_margin_db'], '.1f')} "
+            f"| {pole} | {_num(r['gain_margin_db'], '.1f')} "
             f"| {_num(r['gain_margin_lower_db'], '.1f')} "
             f"| {r['phase_margin_deg']:.1f} @ {r['phase_margin_freq']:.0f} | {r['ms']:.2f} |"
         )

@@ -65,10 +65,14 @@ def test_open_loop_jacobians_equal_central_differences(plant):
 
 
 def test_closed_loop_is_the_interconnection_and_equals_central_differences(plant, erl_loop):
-    p, k, cl = erl_loop
+    p, k, _ = erl_loop
+    cl = jf.linearize(plant, "ndo_erlsmc", at=Q)  # the closed loop's own step map
     a = np.block([[p.A + p.B @ k.D @ p.C, p.B @ k.C], [k.B @ p.C, k.A]])
     np.testing.assert_allclose(cl.A, a, atol=1e-12 * np.max(np.abs(a)))
     np.testing.assert_allclose(cl.B[: p.A.shape[0]], p.B, atol=1e-14)
+    np.testing.assert_allclose(cl.B[p.A.shape[0] :], 0.0, atol=0)
+    np.testing.assert_allclose(erl_loop.closed.A, cl.A, atol=1e-12 * np.max(np.abs(a)))
+    assert erl_loop.closed.states == cl.states
     ctrl = jf.controllers.get("ndo_erlsmc")
     cfg = lin.resolve_config(plant)
     step = lin.closed_loop_step(plant, ctrl, ctrl.default_gains, jnp.full(1, Q), cfg)
@@ -221,3 +225,18 @@ def test_analyse_cli_reports_margins_and_refuses_switching_laws_in_one_line(tmp_
     assert main(["analyse", "--controller", "ndo_nftsm"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "unbounded slope" in err
+
+
+@pytest.mark.slow  # about 1 min on one core: the 3-joint chain's Jacobians compile slowly
+def test_finger3_closed_loop_is_the_interconnection_and_has_three_loops():
+    """Three joints: the MIMO closed loop is the interconnection of plant and controller, and
+    each loop broken in turn (the others closed) has its own margins."""
+    plant3 = jf.plants.finger3()
+    q3 = [0.3, 0.4, 0.2]
+    lp = margins.loop(plant3, "ndo_pid", at=q3)
+    cl = jf.linearize(plant3, "ndo_pid", at=q3)
+    np.testing.assert_allclose(lp.closed.A, cl.A, atol=1e-12 * np.max(np.abs(cl.A)))
+    assert cl.A.shape == (24, 24) and len(cl.states) == 24
+    res = margins.analyse(plant3, "ndo_pid", at=q3, n_freq=3000)
+    assert res.stable and res.gain_margin.shape == (3,) and np.all(res.gain_margin > 1)
+    assert np.all((res.phase_margin > 0) & (res.phase_margin < 180)) and res.ms >= 1

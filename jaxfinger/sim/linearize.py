@@ -56,6 +56,7 @@ __all__ = [
     "equilibrium",
     "holding_torque",
     "linearize",
+    "names",
     "plant_step",
     "resolve_config",
 ]
@@ -176,7 +177,7 @@ def check_linearisable(controller: Controller, gains) -> None:
         )
 
 
-def _names(prefix: str, tree) -> list[str]:
+def names(prefix: str, tree) -> list[str]:
     """One name per scalar of `tree`, in `ravel_pytree` order: `prefix.field[i]`."""
     out = []
     for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
@@ -301,7 +302,7 @@ def _closed_loop(plant, controller, gains, q, cfg: SimConfig) -> LinearModel:
     u0 = jnp.zeros_like(q)
     a, b = jax.jacfwd(f, argnums=(0, 1))(x0, u0)
     fields = ("q", "qd") if cfg.rigid else PlantState._fields
-    states = tuple(f"plant.{f}[{i}]" for f in fields for i in range(n)) + tuple(_names("ctrl", cs0))
+    states = tuple(f"plant.{f}[{i}]" for f in fields for i in range(n)) + tuple(names("ctrl", cs0))
     c = np.zeros((n, x0.size))
     c[:, :n] = np.eye(n)
     return LinearModel(

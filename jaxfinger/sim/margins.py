@@ -59,7 +59,7 @@ class Loop(NamedTuple):
 
     plant: lin.LinearModel  # input tau (N m), outputs (q, q') (rad, rad/s)
     controller: lin.LinearModel  # inputs (q, q'), output tau
-    closed: lin.LinearModel  # the closed loop (`jf.linearize(plant, controller, gains, at=q)`)
+    closed: lin.LinearModel  # their interconnection: `jf.linearize(plant, controller, gains, at=q)`
 
 
 class Analysis(NamedTuple):
@@ -85,12 +85,12 @@ class Analysis(NamedTuple):
 
 def loop(plant, controller, gains=None, *, at, config: SimConfig | None = None) -> Loop:
     """Linearise plant and controller separately about the closed-loop equilibrium at `at`."""
-    closed = lin.linearize(plant, controller, gains, at=at, config=config)
     if isinstance(controller, str):
         from ..controllers import get
 
         controller = get(controller)
     gains = controller.default_gains if gains is None else gains
+    lin.check_linearisable(controller, gains)
     cfg = lin.resolve_config(plant, config)
     dtype = jnp.result_type(plant.jbar)
     n = plants.n_joints(plant)
@@ -118,17 +118,36 @@ def loop(plant, controller, gains=None, *, at, config: SimConfig | None = None) 
     (ac, bc), (cc, dc) = jax.jacfwd(f_ctrl, argnums=(0, 1))(xc0, y0)
     cm = np.zeros((2 * n, xp0.size))
     cm[:, : 2 * n] = np.eye(2 * n)
+    fields = ("q", "qd") if cfg.rigid else PlantState._fields
+    states = tuple(f"plant.{f}[{i}]" for f in fields for i in range(n))
+    states += tuple(lin.names("ctrl", cs0))
     taus = tuple(f"tau[{i}]" for i in range(n))
     ys = tuple(f"q[{i}]" for i in range(n)) + tuple(f"qd[{i}]" for i in range(n))
     p_model = lin.LinearModel(
         np.asarray(ap), np.asarray(bp), cm, np.zeros((2 * n, n)), cfg.dt,
-        closed.states[: xp0.size], taus, ys, np.asarray(xp0), np.asarray(tau0),
+        states[: xp0.size], taus, ys, np.asarray(xp0), np.asarray(tau0),
     )  # fmt: skip
     c_model = lin.LinearModel(
         np.asarray(ac), np.asarray(bc), np.asarray(cc), np.asarray(dc), cfg.dt,
-        closed.states[xp0.size :], ys, taus, np.asarray(xc0), np.asarray(y0),
+        states[xp0.size :], ys, taus, np.asarray(xc0), np.asarray(y0),
     )  # fmt: skip
-    return Loop(p_model, c_model, closed)
+    return Loop(p_model, c_model, _interconnect(p_model, c_model))
+
+
+def _interconnect(p: lin.LinearModel, k: lin.LinearModel) -> lin.LinearModel:
+    """The closed loop of `jf.linearize(plant, controller, gains, at=q)` from its two parts:
+    `A = [[Ap + Bp Dc Cm, Bp Cc], [Bc Cm, Ac]]`, the actuator input entering the plant only
+    (the controller's observer records its own torque), output `q`."""
+    n = p.B.shape[1]
+    a = np.block([[p.A + p.B @ k.D @ p.C, p.B @ k.C], [k.B @ p.C, k.A]])
+    b = np.concatenate([p.B, np.zeros((k.A.shape[0], n))])
+    c = np.zeros((n, a.shape[0]))
+    c[:, :n] = np.eye(n)
+    return lin.LinearModel(
+        a, b, c, np.zeros((n, n)), p.dt, p.states + k.states,
+        tuple(f"u[{i}]" for i in range(n)), tuple(f"q[{i}]" for i in range(n)),
+        np.concatenate([p.x0, k.x0]), np.zeros(n),
+    )  # fmt: skip
 
 
 def frequency_response(model: lin.LinearModel, w) -> np.ndarray:
