@@ -68,6 +68,7 @@ nav:
       - System identification: identification.md
       - Sweeps and sensitivities: sweeps.md
       - The tendon finger: tendons.md
+      - "Control analysis: margins, MuJoCo": control.md
       - Command line: cli.md
       - Scaling out: scaling.md
       - Performance: performance.md

@@ -5,6 +5,8 @@
     jaxfinger reproduce --out results/ [--quick] [--plant finger] [--seed 0] [--seeds 10]
     jaxfinger tune --controller ndo_nftsm [--robust] [--particles 20] [--iterations 30] [--out DIR]
     jaxfinger identify --plant finger3 --data run.csv --free tendon_stiffness,tendon_damping
+    jaxfinger export --plant finger3 --mjcf finger3.xml
+    jaxfinger analyse --controller ndo_pid --at 0.3 [--gains FILE] [--out margins.json]
 
 One module per subcommand (`simulate`, `reproduce`, `tune`, `sweep`, `identify`), each with
 `add_parser(subparsers)` (setting `func`) and `run(args) -> int`; `common` holds what they
@@ -57,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Imported here, not at the top: `main` has its signal handlers in place by now, so a
     # Ctrl-C during these imports (numpy, about 0.2 s) is one line and 130, not a traceback.
     from .. import __version__
-    from . import identify, reproduce, simulate, sweep, tune
+    from . import analyse, export, identify, reproduce, simulate, sweep, tune
 
     parser = Parser(
         prog=PROG,
@@ -65,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for command in (simulate, reproduce, tune, sweep, identify):
+    for command in (simulate, reproduce, tune, sweep, identify, export, analyse):
         sub = command.add_parser(subparsers)
         add_common_options(sub)
         if command in (tune, sweep):

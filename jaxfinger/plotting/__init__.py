@@ -3,6 +3,7 @@
 Importing this package imports matplotlib; the rest of jaxfinger never does.
 """
 
+from .control import bode_figure, plot_bode, plot_poles, pole_figure
 from .identification import fit_figure, plot_fit
 from .maps import plot_sweep, plot_tornado, sweep_figure, tornado_figure
 from .style import CONTROLLER_COLORS, DPI, controller_color, save_figure
@@ -20,17 +21,21 @@ from .tuning import (
 __all__ = [
     "CONTROLLER_COLORS",
     "DPI",
+    "bode_figure",
     "controller_color",
     "disturbance_figure",
     "fit_figure",
     "fitness_figure",
     "parameters_figure",
+    "plot_bode",
     "plot_fitness",
     "plot_fit",
     "plot_parameters",
+    "plot_poles",
     "plot_refinement",
     "plot_sweep",
     "plot_tornado",
+    "pole_figure",
     "refinement_figure",
     "save_figure",
     "sweep_figure",
