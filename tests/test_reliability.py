@@ -704,6 +704,7 @@ def test_signal_during_tune_saves_a_checkpoint(tmp_path, sig, status, word):
         "2",
         "--checkpoint-every",
         "10000",
+        "--progress",  # stderr is a pipe here: progress only when asked
         "--out",
         "t",
     ]
@@ -711,7 +712,8 @@ def test_signal_during_tune_saves_a_checkpoint(tmp_path, sig, status, word):
     _wait_for(proc, "/5000")
     proc.send_signal(sig)
     rc, out, err = _finish(proc)
-    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("PSO ")]
+    progress = ("PSO ", "tune: ")  # progress and phase lines
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(progress)]
     assert rc == status and len(lines) == 1 and word in lines[0] and "Traceback" not in err
     meta = checkpoint.load_metadata(tmp_path / "t" / "checkpoints" / "pso.npz")
     assert 1 <= meta["iteration"] < 5000  # saved on the signal, not at a cadence

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -149,8 +150,10 @@ def test_results_with_and_without_the_defaults_agree_to_rounding():
         code = COST.format(x64=x64, ctrl=ctrl)
         on = run_python(code)["costs"]
         off = run_python(code, JAXFINGER_XLA_DEFAULTS="0")["costs"]
+        # Scaled gains that leave their range (e.g. NFTSM's gamma > 2) cost inf either way.
+        assert sum(np.isfinite(off)) >= 8, (ctrl, off)
         for a, b in zip(on, off, strict=True):
-            assert abs(a - b) <= rtol * abs(b), (ctrl, a, b)
+            assert a == b if np.isinf(b) else abs(a - b) <= rtol * abs(b), (ctrl, a, b)
 
 
 @pytest.mark.parametrize("value", ["abc", "zero", "0"])

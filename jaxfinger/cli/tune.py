@@ -198,7 +198,7 @@ def _run(args, out: str, parts, written: list[str]) -> int:
         checkpoint_dir=os.path.join(out, "checkpoints"),
         every=args.checkpoint_every,
         resume=args.resume,
-        progress=False if args.quiet else None,  # None: on a terminal, not in pipes
+        progress=False if args.quiet else (True if args.progress else None),  # None: a terminal
         sharded=args.sharded,
     )
     res = tune(problem, stages, seeds, key=jax.random.PRNGKey(args.seed), run=run)

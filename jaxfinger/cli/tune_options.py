@@ -184,7 +184,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="split the swarm over all devices (default: yes when there are several; the "
         "result is bit-identical either way)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    shown = p.add_mutually_exclusive_group()
+    shown.add_argument(
+        "--quiet", action="store_true", help="no progress lines (default: on a terminal only)"
+    )
+    shown.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress lines even where stderr is no terminal (a log file, a batch job)",
+    )
     return p
 
 

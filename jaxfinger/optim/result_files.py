@@ -183,6 +183,13 @@ def _summary(res, table, labels, wall) -> str:
             f"{rr.parametrization}; optimizer {rr.optimizer}; steps accepted on the "
             f"{rr.criterion} batch.",
         ]
+    if res.finalists:
+        lines += [
+            "",
+            "Finalists (training cost evaluated alone in float64): "
+            + ", ".join(f"{c['label']} {_fmt(c['cost_x64'])}" for c in res.finalists)
+            + ".",
+        ]
     wall_line = [f"total {wall['total']:.3g}"]
     if pso_r is not None:
         wall_line.insert(0, f"PSO compile {wall['pso_compile']:.3g}, run {wall['pso_run']:.3g}")
@@ -291,6 +298,11 @@ def save(
             "best_gains": best,
             "pso_gains": None if gains_pso is None else controllers_lib.gains_to_dict(gains_pso),
             "cost": res.cost.train,
+            "cost_pso": res.cost.pso,
+            "cost_default_gains": res.cost.table1,
+            "cost_x64": res.cost.train_x64,
+            "cost_holdout": res.cost.holdout,
+            "cost_holdout_se": res.cost.holdout_se,
             "costs": res.cost._asdict(),
             "holdout": res.holdout,
             "selected": res.selected,

@@ -157,6 +157,14 @@ def _run_settings(problem, stages, reports, training, settings, seeds, key) -> d
         "refine_steps": 0 if ref is None else ref.n_steps,
         "seed_streams": "training/validation/holdout keys: jf.optim.holdout (disjoint, checked)",
     }
+    pso_stage = next((s for s in stages if isinstance(s, PSO)), None)
+    val = next((settings[s.name]["validation_seeds"] for s in stages if isinstance(s, Refine)), 0)
+    out.update(
+        noise_seeds=seeds.train,
+        holdout_seeds=seeds.holdout,
+        validation_seeds=val,
+        finalists=0 if pso_stage is None else pso_stage.finalists,
+    )
     if pso_s is not None:
         out.update(
             n_particles=pso_s["n_particles"],
