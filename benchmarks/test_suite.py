@@ -37,6 +37,7 @@ def main(argv=None) -> int:
     p.add_argument("--subset", choices=sorted(COMMANDS), default="fast")
     p.add_argument("--repeat", type=int, default=1, help="runs in a row (default 1)")
     p.add_argument("--out", default="docs/benchmarks/test_suite.json")
+    p.add_argument("--log", default=None, help="also write each run's whole output here")
     args = p.parse_args(argv)
     runs = []
     for i in range(args.repeat):
@@ -44,6 +45,9 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         proc = subprocess.run(COMMANDS[args.subset], capture_output=True, text=True, check=False)
         seconds = time.perf_counter() - t0
+        if args.log:
+            with open(f"{args.log}.{i + 1}", "w", encoding="utf-8") as fh:
+                fh.write(proc.stdout + proc.stderr)
         tail = "\n".join(proc.stdout.strip().splitlines()[-3:])
         runs.append(
             {
