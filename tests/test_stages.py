@@ -162,6 +162,10 @@ def test_refinement_is_skipped_exactly_when_the_finalists_agree_within_the_noise
     ]
     skip, facts = jf.stages.converged(_context(problem, apart), problem.base_gains)
     assert not skip and facts["spread"] > facts["floor"] > 0 and facts["message"] == ""
+    # Ranked one way by training cost, the other way on validation: they disagree all the same.
+    reversed_ = [dict(apart[0], x=far), dict(apart[1], x=x_table1), start]
+    skip, facts = jf.stages.converged(_context(problem, reversed_), problem.base_gains)
+    assert not skip and facts["spread"] < -facts["floor"] < 0
     # One finite finalist (or no PSO stage): nothing to compare, refinement runs.
     skip, _ = jf.stages.converged(_context(problem, same[:1] + [start]), problem.base_gains)
     assert not skip
@@ -176,7 +180,7 @@ def test_a_skipped_refinement_hands_on_its_start_and_the_result_still_saves(prob
         assert report.result is None and not report.accepted and res.refine_result is None
         assert (
             report.message.startswith("skipped:")
-            and report.details["spread"] <= report.details["floor"]
+            and abs(report.details["spread"]) <= report.details["floor"]
         )
         assert jax.tree.map(float, res.gains) == jax.tree.map(float, res.stages["pso"].gains)
     else:

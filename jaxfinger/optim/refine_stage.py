@@ -246,10 +246,11 @@ class Refine:
 def converged(ctx: StageContext, start) -> tuple[bool, dict]:
     """Whether the PSO finalists before this stage agree within the judging noise floor.
 
-    The best and the worst finite PSO finalist (the start excluded) are evaluated on the
-    validation batch (the training batch without one); when their paired difference is below
-    `jf.optim.holdout.improvement_floor` (z = 2), the swarm's best points are one plateau within
-    the noise, and refinement has nothing it can show. Without a PSO stage: False.
+    The best and the worst finite PSO finalist by float64 training cost (the start excluded)
+    are evaluated on the validation batch (the training batch without one); when their paired
+    difference, in either direction, is below `jf.optim.holdout.improvement_floor` (z = 2), the
+    swarm's best points are one plateau within the noise, and refinement has nothing it can
+    show. Without a PSO stage: False.
 
     Returns:
       `(converged, facts)`; `facts` has `message`, `spread`, `floor`, `n_finalists`.
@@ -271,10 +272,10 @@ def converged(ctx: StageContext, start) -> tuple[bool, dict]:
     )
     floor = _paired_floor(judge, worst, best)
     batch = "validation" if ctx.validation is not None else "training"
-    agree = spread <= floor
+    agree = abs(spread) <= floor  # either order: ranked by training, judged on validation
     message = (
-        f"skipped: PSO's {len(points)} finalists agree within the {batch} noise floor (spread "
-        f"{spread:.3g} <= floor {floor:.3g}): PSO has converged for this problem, and "
+        f"skipped: PSO's {len(points)} finalists agree within the {batch} noise floor (|spread| "
+        f"{abs(spread):.3g} <= floor {floor:.3g}): PSO has converged for this problem, and "
         "refinement could not show an improvement (Refine(when='always') refines anyway)"
     )
     return agree, {
