@@ -18,6 +18,7 @@ still works and warns (`DeprecationWarning`) with the new form.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import time
@@ -315,11 +316,7 @@ def tune_all(
     out = {}
     for name, p in problems.items():
         ckpt = None if run.checkpoint_dir is None else os.path.join(run.checkpoint_dir, name)
-        out[name] = tune(p, stages, seeds, key=key, run=_replace(run, checkpoint_dir=ckpt))
+        out[name] = tune(
+            p, stages, seeds, key=key, run=dataclasses.replace(run, checkpoint_dir=ckpt)
+        )
     return out
-
-
-def _replace(run: RunControl, **changes) -> RunControl:
-    import dataclasses
-
-    return dataclasses.replace(run, **changes)
