@@ -58,6 +58,13 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
     out["full_date"] = suite["full"]["date"]
     out["fast_tests"] = str(suite["fast"]["tests"])
     out["fast_seconds"] = str(round(suite["fast"]["seconds"]))
+    loads = [
+        x
+        for e in ("full", "fast")
+        for r in (suite[e].get("runs") if isinstance(suite[e].get("runs"), list) else [])
+        for x in r["load_average"]
+    ]
+    out["suite_load"] = f"{min(loads):.0f}-{max(loads):.0f}" if loads else "unknown"
 
     prov = _json(root, "docs/results/provenance.json")
     out["reproduce_total_s"] = str(round(prov["wall_times_s"]["total"]))
