@@ -18,6 +18,8 @@ SMALL = ["--particles", "4", "--iterations", "2", "--t-final", T, "--quiet"]
         (["--disturbances", "step"], "--disturbances shapes the --robust batch"),
         (["--single-seed", "--validation-seeds", "4"], "--single-seed (no validation stream)"),
         (["--refine-when", "sometimes"], "invalid choice: 'sometimes'"),
+        (["--holdout-seeds", "10000000000"], "--holdout-seeds must be at most 100000"),
+        (["--noise-seeds", "200000"], "--noise-seeds must be at most 100000"),
         # Refused by the library's own checks, before the folder is claimed:
         (["--dt", "0.003"], "must be a whole multiple (>= 1) of the control period dt=0.003"),
         (["--per-joint", "--plant", "finger3", "--phi", "0.01"], "controller ndo_pid has no gain"),

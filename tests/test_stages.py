@@ -30,8 +30,17 @@ def problem():
 @pytest.mark.parametrize(
     ("build", "error", "match"),
     [
-        (lambda: jf.Seeds(train=0), ValueError, r"Seeds: train must be None or an integer >= 1"),
-        (lambda: jf.Seeds(holdout=-1), ValueError, r"holdout must be an integer >= 0"),
+        (
+            lambda: jf.Seeds(train=0),
+            ValueError,
+            r"train must be None or an integer in \[1, 100000\]",
+        ),
+        (lambda: jf.Seeds(holdout=-1), ValueError, r"Seeds: holdout must be an integer in \[0, 1"),
+        (
+            lambda: jf.Seeds(holdout=10**10),
+            ValueError,
+            r"holdout must be an integer in \[0, 100000\]",
+        ),
         (lambda: jf.Seeds(validation=1.5), ValueError, r"validation must be None or an integer"),
         (lambda: jf.PSO(n_particles=0), ValueError, r"PSO: n_particles must be an integer >= 1"),
         (lambda: jf.PSO(finalists=-1), ValueError, r"PSO: finalists must be an integer >= 0"),

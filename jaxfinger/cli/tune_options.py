@@ -241,6 +241,13 @@ def validate(args) -> None:
     for name in ("particles", "iterations", "noise_seeds", "checkpoint_every"):
         if getattr(args, name) < 1:
             raise CLIError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    from ..optim.seeds import MAX_SEEDS
+
+    for name in ("noise_seeds", "holdout_seeds", "validation_seeds"):
+        if (getattr(args, name) or 0) > MAX_SEEDS:
+            raise CLIError(
+                f"--{name.replace('_', '-')} must be at most {MAX_SEEDS}, got {getattr(args, name)}"
+            )
     for name in ("holdout_seeds", "finalists"):
         if getattr(args, name) < 0:
             raise CLIError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")

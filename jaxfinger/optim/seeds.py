@@ -18,7 +18,7 @@ import numpy as np
 
 from . import holdout as holdout_lib
 
-__all__ = ["DEFAULT_HOLDOUT", "DEFAULT_TRAIN", "DEFAULT_VALIDATION", "Seeds"]
+__all__ = ["DEFAULT_HOLDOUT", "DEFAULT_TRAIN", "DEFAULT_VALIDATION", "MAX_SEEDS", "Seeds"]
 
 #: Training realisations of a single noisy Scenario. Measured (docs/tuning.md): 8 seeds cost
 #: about 3-4x the wall time of one on 2 CPU cores and remove most single-seed overfitting.
@@ -29,12 +29,21 @@ DEFAULT_VALIDATION = 8
 DEFAULT_HOLDOUT = 16
 
 
+#: The most realisations one stream may hold: each is a scenario built on the host and a
+#: rollout per evaluation (100,000 x a 6 s rollout is hours of work per PSO iteration).
+MAX_SEEDS = 100_000
+
+
 def _count(name: str, value, minimum: int, allow_none: bool) -> None:
     if value is None and allow_none:
         return
-    if isinstance(value, bool) or not (isinstance(value, int | np.integer) and value >= minimum):
+    if isinstance(value, bool) or not (
+        isinstance(value, int | np.integer) and minimum <= value <= MAX_SEEDS
+    ):
         none = "None or " if allow_none else ""
-        raise ValueError(f"Seeds: {name} must be {none}an integer >= {minimum}, got {value!r}")
+        raise ValueError(
+            f"Seeds: {name} must be {none}an integer in [{minimum}, {MAX_SEEDS}], got {value!r}"
+        )
 
 
 @dataclasses.dataclass(frozen=True)
