@@ -2,11 +2,11 @@
 
     python benchmarks/sweep.py [--out docs/benchmarks/sweep.json] [--stream-n 1000000]
 
-1. A 100 x 100 map of 6-s rollouts (10,000 rollouts, ndo_nftsm, observer gain K x inertia
-   scale 0.8-1.2 (two substeps: the lightest plant needs them), and K x noise level (one
-   substep), scenario gaussian_noise) in a default (float32) process: wall time of the first call
-   (compilation included) and of a second call with new values (compiled program reused).
-   Goal: < 2 s after compilation on 2 CPU cores.
+1. The sweep against the engine (issue 21): 10,000 6-s rollouts of ndo_nftsm (observer gain K,
+   scenario gaussian_noise, one substep, float32) through `jf.sweep` and through the bare sharded
+   path `shard_evaluate(vmap(make_cost))` on the same points, interleaved, best of 4 each
+   (goal: sweep / bare <= 1.2), and a 100 x 100 map K x noise level: first call (compilation
+   included) and after compilation (goal < 2 s on 2 CPU cores).
 2. A streamed sweep of `--stream-n` rollouts (random sample of K x noise level, 0.1-s horizon
    so it fits a benchmark run: the memory of the cost path does not grow with the horizon),
    chunks of 8192, to a folder; killed with SIGKILL after a few chunks, then resumed: the chunks
@@ -74,69 +74,95 @@ def _run_child(kind: str, folder: str, n: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _raw_cost_path(jf, scen) -> float:
-    """Seconds for 10,000 rollouts of the bare cost path (compiled first), for comparison."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    ctrl, plant = jf.controllers.get("ndo_nftsm"), jf.plants.finger()
-    cost = jf.make_cost(ctrl, jf.SimConfig(t_final=6.0).resolve(plant), jf.Objective("mse"))
-    f = jax.jit(jax.vmap(cost, (0, None, None)))
-    base = {k: jnp.full(2500, v, jnp.float32) for k, v in ctrl.default_gains._asdict().items()}
-
-    def gains(scale):
-        k = jnp.asarray(np.geomspace(5, 500, 2500) * scale, jnp.float32)
-        return ctrl.gains_type(**base)._replace(K=k)
-
-    f(gains(1.0), plant, scen).block_until_ready()
-    t0 = time.perf_counter()
-    for i in range(4):
-        f(gains(1.2 + 1e-3 * i), plant, scen).block_until_ready()
-    return time.perf_counter() - t0
+def _timed(fn, repeats: int = 3) -> list[float]:
+    """Wall seconds of `repeats` calls of `fn` (compiled by a first, untimed call)."""
+    jax = __import__("jax")
+    jax.block_until_ready(fn(0))
+    out = []
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(i + 1))
+        out.append(time.perf_counter() - t0)
+    return out
 
 
 def bench_map() -> dict:
+    """Sweep against the bare sharded swarm path on the same 10,000 points, one run."""
+    import jax
+    import numpy as np
+
     import jaxfinger as jf
 
-    kwargs = dict(
-        scenario=jf.scenarios.gaussian_noise(),
-        config=jf.SimConfig(t_final=6.0),
-        metrics=("mse",),
-        chunk_size=2500,
-    )
+    n = 10_000
+    ctrl, plant = jf.controllers.get("ndo_nftsm"), jf.plants.finger()
+    scen = jf.scenarios.gaussian_noise()
+    config = jf.SimConfig(t_final=6.0)
+    k_values = np.geomspace(5, 500, n)
+
+    # The bare path: shard_evaluate(vmap(make_cost)) over the gains, one shared scenario.
+    cost = jf.make_cost(ctrl, config.resolve(plant), jf.Objective("mse"))
+    bare = jf.sharding.shard_evaluate(jax.vmap(cost, (0, None, None)))
+    scen_k = scen._replace(key=jax.random.PRNGKey(0))
+    base = ctrl.default_gains._asdict()
+
+    def gains(i):
+        k = (k_values * (1 + 1e-3 * i)).astype(np.float32)
+        return ctrl.gains_type(**{f: np.full(n, v, np.float32) for f, v in base.items()})._replace(
+            K=k
+        )
+
+    def run_bare(i):
+        return bare(gains(i), plant, scen_k)
+
+    def run_sweep(i, chunk_size=4096):
+        res = jf.sweep({"gains.K": k_values * (1 + 1e-3 * i)}, ctrl, scenario=scen,
+                       config=config, metrics=("mse",), chunk_size=chunk_size,
+                       show_progress=False)  # fmt: skip
+        return res["mse"]
+
     t0 = time.perf_counter()
     first = jf.sweep(
-        ["gains.K=log:5:500:100", "scenario.inertia_scale=lin:0.8:1.2:100"], "ndo_nftsm", **kwargs
+        ["gains.K=log:5:500:100", "scenario.noise_std=lin:0:0.3:100"],
+        ctrl,
+        scenario=scen,
+        config=config,
+        metrics=("mse",),
+        show_progress=False,
     )
-    t1 = time.perf_counter()
-    second = jf.sweep(
-        ["gains.K=log:6:600:100", "scenario.inertia_scale=lin:0.8:1.2:100"], "ndo_nftsm", **kwargs
-    )
-    t2 = time.perf_counter()
-    # The same size at the nominal inertia: one substep instead of two.
-    axes1 = ["gains.K=log:5:500:100", "scenario.noise_std=lin:0:0.3:100"]
-    jf.sweep(axes1, "ndo_nftsm", **kwargs)
-    t3 = time.perf_counter()
-    third = jf.sweep(["gains.K=log:6:600:100", "scenario.noise_std=lin:0:0.3:100"], "ndo_nftsm",
-                     **kwargs)  # fmt: skip
-    t4 = time.perf_counter()
-    raw = _raw_cost_path(jf, kwargs["scenario"])
+    first_s = time.perf_counter() - t0
+    times = {"bare": [], "sweep": [], "sweep_chunk_1024": [], "map_K_x_noise": []}
+    for _ in range(2):  # interleaved, so load changes hit every variant alike
+        times["bare"] += _timed(run_bare, 2)
+        times["sweep"] += _timed(run_sweep, 2)
+        times["sweep_chunk_1024"] += _timed(lambda i: run_sweep(i, 1024), 2)
+        times["map_K_x_noise"] += _timed(
+            lambda i: jf.sweep(
+                [f"gains.K=log:{5 + i}:500:100", "scenario.noise_std=lin:0:0.3:100"], ctrl,
+                scenario=scen, config=config, metrics=("mse",), show_progress=False,
+            )["mse"],
+            1,
+        )  # fmt: skip
+    best = {k: min(v) for k, v in times.items()}
     return {
-        "raw_cost_path_10000_s": round(raw, 3),
-        "raw_cost_path_note": "jax.jit(jax.vmap(make_cost(ndo_nftsm, 6 s, mse))) over 4 x 2500 "
-        "gains, one shared scenario: the simulator's own speed on this machine now",
-        "K_x_noise_std_after_compilation_s": round(t4 - t3, 3),
-        "K_x_noise_std_substeps": sorted({int(s) for s in third["substeps"]}),
-        "rollouts": len(second),
+        "rollouts": n,
         "t_final_s": 6.0,
-        "substeps": sorted({int(s) for s in second["substeps"]}),
-        "first_call_incl_compile_s": round(t1 - t0, 3),
-        "after_compilation_s": round(t2 - t1, 3),
-        "rollouts_per_s": round(len(second) / (t2 - t1), 1),
-        "goal_s": 2.0,
-        "met": (t2 - t1) < 2.0,
-        "diverged": int(first["diverged"].sum() + second["diverged"].sum()),
+        "substeps": 1,
+        "controller": "ndo_nftsm",
+        "scenario": "gaussian_noise",
+        "devices": len(jax.devices()),
+        "times_s": {k: [round(x, 3) for x in v] for k, v in times.items()},
+        "bare_sharded_s": round(best["bare"], 3),
+        "bare_note": "jf.sharding.shard_evaluate(jax.vmap(make_cost(ndo_nftsm, 6 s, mse))) "
+        "over 10,000 gains, one shared scenario: the engine's own speed",
+        "sweep_s": round(best["sweep"], 3),
+        "sweep_over_bare": round(best["sweep"] / best["bare"], 3),
+        "sweep_chunk_1024_over_bare": round(best["sweep_chunk_1024"] / best["bare"], 3),
+        "goal_sweep_over_bare": 1.2,
+        "map_100x100_K_x_noise_first_call_s": round(first_s, 3),
+        "map_100x100_K_x_noise_after_compilation_s": round(best["map_K_x_noise"], 3),
+        "goal_map_after_compilation_s": 2.0,
+        "met": best["sweep"] / best["bare"] <= 1.2 and best["map_K_x_noise"] < 2.0,
+        "diverged": int(np.sum(first["diverged"])),
     }
 
 
@@ -188,6 +214,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="benchmarks of jf.sweep (issue 10 goals)")
     p.add_argument("--out", default=os.path.join(ROOT, "docs", "benchmarks", "sweep.json"))
     p.add_argument("--stream-n", type=int, default=1_000_000)
+    p.add_argument("--only-map", action="store_true", help="the sweep-vs-engine part alone")
     p.add_argument("--child", nargs=3, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
@@ -196,8 +223,20 @@ def main(argv=None) -> int:
     from jaxfinger.io import provenance
 
     record = {"uptime_before": os.popen("uptime").read().strip()}
-    record["map_100x100"] = bench_map()
-    print(json.dumps(record["map_100x100"]), flush=True)
+    record["sweep_vs_engine"] = bench_map()
+    print(json.dumps(record["sweep_vs_engine"]), flush=True)
+    if args.only_map:  # keep the other parts of the committed JSON
+        if os.path.exists(args.out):
+            with open(args.out) as f:
+                old = json.load(f)
+            record = {**old, **{k: v for k, v in record.items()}}
+        record["uptime_after"] = os.popen("uptime").read().strip()
+        record["environment"] = provenance.environment()
+        record["command"] = [sys.executable, *sys.argv]
+        record.pop("map_100x100", None)
+        provenance.atomic_write_json(args.out, record)
+        print(f"wrote {args.out}")
+        return 0
     record["stream"] = bench_stream(args.stream_n)
     print(json.dumps(record["stream"]), flush=True)
     comp = _run_child("compile", "-", 0)

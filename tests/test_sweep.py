@@ -160,17 +160,43 @@ def test_sweep_equals_the_points_evaluated_one_by_one(small):
 
 @pytest.mark.slow
 def test_no_retracing_across_chunks_or_sweeps(small):
+    # Stiffness 2, 20 and 200 N m/rad: 1, 2 and 6 substeps at 1 ms, one program each.
+    assert sorted(set(small["substeps"].tolist())) == [1, 2, 6] and small.n_programs == 3
     programs = [k for k in sweep_mod._TRACES if k[0] == "ndo_pid" and k[1].t_final == T_FINAL]
-    assert small.n_programs == 1 and len(programs) == 1
-    assert sweep_mod._TRACES[programs[0]] == 1  # three chunks, one trace
+    traced = {k: sweep_mod._TRACES[k] for k in programs}
+    assert len(programs) == 3 and set(traced.values()) == {1}  # three chunks, one trace each
     again = jf.sweep(
-        ["plant.tendon_stiffness=log:3:300:3", "gains.K=lin:20:90:2"],
+        ["plant.tendon_stiffness=log:2:200:3", "gains.K=lin:20:90:2"],  # new gains, same programs
         "ndo_pid",
         config=CFG,
         metrics=("mse", "paper", "peak_torque"),
-        chunk_size=2,
+        chunk_size=2,  # the same chunk shape: a new chunk size is a new program
     )
-    assert sweep_mod._TRACES[programs[0]] == 1 and np.all(np.isfinite(again["mse"]))
+    assert {k: sweep_mod._TRACES[k] for k in programs} == traced
+    assert np.all(np.isfinite(again["mse"]))
+
+
+def test_a_sweep_point_equals_a_single_evaluation_at_its_defaults():
+    """Automatic substeps: each point runs at its own plant's count, as simulate and make_cost."""
+    ctrl = jf.controllers.get("ndo_pid")
+    res = jf.sweep(
+        ["plant.tendon_stiffness=2,200", "gains.K=10,100"],
+        ctrl,
+        config=CFG,
+        metrics=("mse", "peak_torque"),
+        show_progress=False,
+    )
+    assert sorted(set(res["substeps"].tolist())) == [1, 6]  # two counts, not the map's largest
+    for i in range(len(res)):
+        plant = jf.plants.finger()._replace(
+            tendon_stiffness=jax.numpy.full(1, res["plant.tendon_stiffness"][i])
+        )
+        gains = ctrl.gains(K=res["gains.K"][i])
+        assert res["substeps"][i] == CFG.resolve(plant).substeps
+        cost = jf.make_cost(plant, ctrl, config=CFG, objective="mse")  # its own defaults
+        np.testing.assert_allclose(res["mse"][i], cost(gains), rtol=1e-12)
+        traj = jf.simulate(plant, ctrl, gains, config=CFG)
+        np.testing.assert_allclose(res["peak_torque"][i], np.abs(traj.tau).max(), rtol=1e-12)
 
 
 class _Stop(Exception):

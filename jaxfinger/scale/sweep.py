@@ -8,11 +8,14 @@
 
 Data axes (`plant.*`, `scenario.*`, `gains.*`) are one compiled, vmapped program per static
 group; the static axes (`config.dt`, `config.substeps`, `config.integrator`, `config.model`) and
-the controllers make the groups. Each group is resolved once: with `substeps` automatic the
-group runs at the largest recommended count over its true plants (one compilation, not one per
-plant); with `substeps` given, a point whose true plant it integrates unstably is reported
-(`status` "unstable" and `stable_substeps`) and not run, and the rest goes on. Points that
-resolve to the same program share it.
+the controllers make the groups. Each distinct true plant is resolved once: with `substeps`
+automatic every point runs at its own true plant's recommended count, as `jf.simulate` and
+`jf.make_cost` would run that point (so a sweep point equals a single evaluation), and the points
+of one count share a program (a map over tendon stiffness 1-1000 N m/rad compiles one program per
+count, 1 to 14 at 1 ms); fix `config.substeps` to run the whole map as one program. With
+`substeps` given, a point whose true plant it integrates unstably is reported (`status`
+"unstable" and `stable_substeps`) and not run, and the rest goes on. Only the swept fields are
+batched: the rest of the plant, scenario and gains is one value the chunk shares.
 
 Evaluation is chunked (`chunk_size` rollouts at a time, the last chunk padded so no chunk
 retraces) and spread over every device (`shard_evaluate`; every process's devices after
@@ -66,24 +69,24 @@ def _set_path(tree, path: Sequence[str], value):
     return tree._replace(**{head: _set_path(getattr(tree, head), rest, value)})
 
 
-def _batched(base, values: dict, rows: np.ndarray, dtype):
-    """`base` (a NamedTuple pytree) with every leaf given a leading axis of `len(rows)` and the
-    swept fields (`{field path: (N,) values}`) set from `values[...][rows]`."""
-    b = len(rows)
+def _cast(base, dtype):
+    """`base` (a NamedTuple pytree) as NumPy leaves of `dtype` (integer leaves keep theirs)."""
 
     def leaf(x):
         x = np.asarray(x)
-        kind = x.dtype if x.dtype.kind in "ui" else dtype
-        return np.broadcast_to(x.astype(kind), (b, *x.shape)).copy()
+        return x if x.dtype.kind in "ui" else x.astype(dtype)
 
-    out = jax.tree.map(leaf, base)
-    for path, column in values.items():
-        old = out
-        for p in path.split("."):
-            old = getattr(old, p)
-        new = np.asarray(column[rows], dtype=dtype).reshape((b,) + (1,) * (old.ndim - 1))
-        out = _set_path(out, path.split("."), np.broadcast_to(new, old.shape).copy())
-    return out
+    return jax.tree.map(leaf, base)
+
+
+def _with_point(base, path: Sequence[str], value):
+    """`base` with the field at `path` set to the scalar `value`, broadcast over its shape
+    (over the joints); traceable, so it runs inside the vmapped program."""
+    old = base
+    for p in path:
+        old = getattr(old, p)
+    new = jax.numpy.broadcast_to(jax.numpy.asarray(value, old.dtype), old.shape)
+    return _set_path(base, path, new)
 
 
 def _concrete(base, values: dict, row: int):
@@ -175,18 +178,31 @@ def _base_gains(gains, ctrls) -> dict:
 
 
 @functools.cache
-def _evaluator(controller, config, window, metrics, weights, n_joints):
-    """The sharded, vmapped summary of one static group: `((gains, plant, scen)) -> dict`."""
+def _evaluator(controller, config, window, metrics, weights, n_joints, paths):
+    """The sharded, vmapped summary of one static group.
 
-    def batched(data):
+    `evaluate(columns, gains, plant, scenario) -> (values, diverged, t_diverged)`: `columns`
+    holds one `(B,)` array per swept field (`paths`: `(group, field path)` pairs, `group` one of
+    "gains", "plant", "scenario"), the only batched data; the base gains, plant and scenario
+    are replicated, so a field nobody sweeps (the scenario's noise key, the plant's masses)
+    stays one value for the whole chunk instead of `B` copies.
+    """
+
+    def batched(columns, gains, plant, scen):
         _TRACES[(controller.name, config)] += 1  # runs once per trace (tests: no retracing)
 
-        def one(gains, plant, scen):
-            summary = summary_terms(plant, controller, gains, scen, config, window)
+        def one(point):
+            data = {"gains": gains, "plant": plant, "scenario": scen}
+            # Not strict: with no data axis `point` is one dummy value and `paths` is empty.
+            for (group, path), value in zip(paths, point, strict=False):
+                data[group] = _with_point(data[group], path, value)
+            summary = summary_terms(
+                data["plant"], controller, data["gains"], data["scenario"], config, window
+            )
             values = metric_values(summary, metrics, n_joints, weights)
             return values, summary.terms.diverged, summary.t_diverged
 
-        return jax.vmap(one)(*data)
+        return jax.vmap(one)(columns)
 
     # All devices: after jax.distributed.initialize() the chunk is split over every process.
     mesh = sharding.particle_mesh(jax.devices())
@@ -240,19 +256,13 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
                     true_plant, cfg.dt, cfg.integrator, rigid, cfg.substeps or 1
                 )
             resolved_of[key] = (cfg, None, n)
-    # Automatic substeps: one count per static group, the largest its true plants need.
-    group_substeps: dict = {}
-    for cfg, resolved, _ in resolved_of.values():
-        if resolved is not None and cfg.substeps is None:
-            g = (cfg, resolved.model)
-            group_substeps[g] = max(group_substeps.get(g, 1), resolved.substeps)
+    # Automatic substeps: each point at its own true plant's count, as `jf.simulate` and
+    # `jf.make_cost` run it; points with the same count share one program.
     programs, program_of = [], {}
     for key, (cfg, resolved, n) in resolved_of.items():
         if resolved is None:
             program_of[key] = (-1, cfg.substeps, n)
             continue
-        if cfg.substeps is None:
-            resolved = resolved.replace(substeps=group_substeps[(cfg, resolved.model)])
         if resolved not in programs:
             programs.append(resolved)
         program_of[key] = (programs.index(resolved), resolved.substeps, 0)
@@ -412,16 +422,31 @@ def sweep(
     scen_axes = {a.field: pts[a.name] for a in axes if a.group == "scenario"}
     gain_axes = {a.field: pts[a.name] for a in axes if a.group == "gains"}
 
+    # The swept data fields, `{(group, field path): (n_points,) values}`, and the base data
+    # every point shares.
+    swept = {
+        (group, tuple(field.split("."))): values
+        for group, columns in (
+            ("gains", gain_axes),
+            ("plant", data_axes["plant"]),
+            ("scenario", scen_axes),
+        )  # fmt: skip
+        for field, values in columns.items()
+    }
+    paths = tuple(swept)
+    base_plant, base_scen = _cast(plant, dtype), _cast(scenario, dtype)
+
     def compute(ci, pi, rows, size) -> dict:
         padded = np.concatenate([rows, np.repeat(rows[-1:], size - len(rows))])
         ctrl = ctrls[ci]
-        data = (
-            _batched(base_gains[ctrl.name], gain_axes, padded, dtype),
-            _batched(plant, data_axes["plant"], padded, dtype),
-            _batched(scenario, scen_axes, padded, dtype),
+        # No data axis (only static ones): one dummy column gives the chunk its rows.
+        columns = tuple(np.asarray(c[padded], dtype) for c in swept.values()) or (
+            np.zeros(size, dtype),
         )
-        evaluate = _evaluator(ctrl, programs[pi], window, metrics, weights, n_joints)
-        vals, div, td = jax.tree.map(distributed.to_host, evaluate(data))  # every process
+        evaluate = _evaluator(ctrl, programs[pi], window, metrics, weights, n_joints, paths)
+        gains0 = _cast(base_gains[ctrl.name], dtype)
+        out = evaluate(columns, gains0, base_plant, base_scen)
+        vals, div, td = jax.tree.map(distributed.to_host, out)  # every process
         m = len(rows)
         chunk = {f"metric_{name}": np.asarray(v[:m], float) for name, v in vals.items()}
         chunk.update(diverged=np.asarray(div[:m]), t_diverged=np.asarray(td[:m], float))
