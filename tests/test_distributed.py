@@ -201,6 +201,25 @@ def test_initialize_after_jax_computation_is_a_clear_error():
         jf.distributed.initialize(f"127.0.0.1:{_free_port()}", 2, 0)
 
 
+def test_an_unresolvable_coordinator_host_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+    """JAX aborts the process on a host name it cannot resolve; we refuse it first (issue 25).
+    The resolver is replaced, so the test sends no DNS query."""
+    import socket
+
+    def fail(host, port, *args, **kwargs):
+        raise socket.gaierror(socket.EAI_NONAME, "Name or service not known")
+
+    monkeypatch.setattr(socket, "getaddrinfo", fail)
+    with pytest.raises(jf.distributed.DistributedError, match="'nohost.invalid' cannot be res"):
+        jf.distributed.initialize("nohost.invalid:1234", 2, 1)
+    out = tmp_path / "out"
+    argv = ["--coordinator", "nohost.invalid:1234", "--num-processes", "2", "--process-id", "1"]
+    rc = main([*TUNE, "--out", str(out), *argv])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.count("\n") == 0 and "cannot be resolved" in err, err
+    assert not out.exists()  # nothing touched
+
+
 def test_layout_of_one_process_and_writer():
     layout = jf.distributed.layout()
     assert layout["num_processes"] == 1 and layout["process_id"] == 0

@@ -34,6 +34,7 @@ outputs, checkpoints and manifests are written once; progress is printed once.
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Mapping
 from typing import Any
 
@@ -132,6 +133,19 @@ def _check_coordinator(address: str) -> str:
             f"coordinator must be HOST:PORT with a port in [1, 65535], got {address!r}"
         )
     return address
+
+
+def _check_resolvable(address: str) -> None:
+    """One line when the coordinator's host name does not resolve (JAX would abort instead)."""
+    host = address.rpartition(":")[0].strip("[]")  # "[::1]:1234" -> "::1"
+    try:
+        socket.getaddrinfo(host, None)
+    except (socket.gaierror, UnicodeError) as err:
+        reason = getattr(err, "strerror", None) or str(err)
+        raise DistributedError(
+            f"coordinator host {host!r} cannot be resolved ({reason}); give a host name or IP "
+            "address of process 0 that every process can reach"
+        ) from None
 
 
 def _check_process_id(process_id: int, num_processes: int) -> None:
@@ -293,6 +307,8 @@ def initialize(
     )
     if wanted["source"] == "slurm":
         kwargs["cluster_detection_method"] = "slurm"
+    if wanted["coordinator"]:
+        _check_resolvable(wanted["coordinator"])
     try:
         jax.distributed.initialize(**kwargs)
     except RuntimeError as err:
