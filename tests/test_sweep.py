@@ -197,6 +197,14 @@ def test_a_sweep_point_equals_a_single_evaluation_at_its_defaults():
         np.testing.assert_allclose(res["mse"][i], cost(gains), rtol=1e-12)
         traj = jf.simulate(plant, ctrl, gains, config=CFG)
         np.testing.assert_allclose(res["peak_torque"][i], np.abs(traj.tau).max(), rtol=1e-12)
+    # A lighter true plant needs more substeps than the nominal one: both resolve for it.
+    res = jf.sweep(["scenario.inertia_scale=0.8,1.2"], ctrl, config=CFG, metrics=("mse",))
+    assert res["substeps"].tolist() == [2, 1]
+    for i, scale in enumerate(res["scenario.inertia_scale"]):
+        scen = jf.scenarios.nominal()._replace(inertia_scale=scale)
+        cost = jf.make_cost(jf.plants.finger(), ctrl, scen, config=CFG, objective="mse")
+        assert cost.config.substeps == res["substeps"][i]
+        np.testing.assert_allclose(res["mse"][i], cost(ctrl.default_gains), rtol=1e-12)
 
 
 class _Stop(Exception):

@@ -209,15 +209,25 @@ def _evaluator(controller, config, window, metrics, weights, n_joints, paths):
     return sharding.shard_evaluate(batched, mesh=mesh)
 
 
-def _resolve(cfg: SimConfig, true_plant, axes, pts, row) -> SimConfig:
-    """`cfg.resolve(true_plant)`; a refusal other than instability names the point."""
+def _resolve(cfg: SimConfig, point_plants, axes, pts, row) -> SimConfig:
+    """`cfg.resolve(*point_plants)`; a refusal other than instability names the point."""
     try:
-        return cfg.resolve(true_plant)
+        return cfg.resolve(*point_plants)
     except UnstableError:
         raise
     except ValueError as err:
         at = ", ".join(f"{a.name}={pts[a.name][row]}" for a in axes)
         raise ValueError(f"the point {at}: {' '.join(str(err).split())}") from None
+
+
+def _stable_substeps(cfg: SimConfig, plant) -> int:
+    """A substep count that integrates `plant` stably (tendon plants: the recommended one,
+    not searched down to the least)."""
+    if models.is_tendon(plant):
+        return tendons.recommended_substeps(plant, cfg.dt, cfg.integrator)
+    rigid = cfg.model == "rigid" or (cfg.model == "auto" and plants_mod.is_rigid(plant))
+    least = cfg.substeps or 1
+    return stability.minimum_stable_substeps(plant, cfg.dt, cfg.integrator, rigid, least)
 
 
 def _static_groups(pts, axes, plant, scenario, config, n_points):
@@ -243,21 +253,19 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
     resolved_of: dict = {}  # key -> (asked config, resolved config | None, stable substeps)
     for key, row in first.items():
         cfg = config.replace(**{a.field: pts[a.name][row] for a in static}) if static else config
-        true_plant = models.scale_inertia(_concrete(plant, plant_axes, row), scale[row])
+        # The point's nominal plant and, at an inertia scale other than 1, its true plant, as
+        # `SimConfig.resolve_for` resolves a single evaluation of the point.
+        point_plant = _concrete(plant, plant_axes, row)
+        point_plants = [point_plant]
+        if scale[row] != 1.0:
+            point_plants.append(models.scale_inertia(point_plant, scale[row]))
         try:
-            resolved_of[key] = (cfg, _resolve(cfg, true_plant, axes, pts, row), 0)
+            resolved_of[key] = (cfg, _resolve(cfg, point_plants, axes, pts, row), 0)
         except UnstableError:  # any other ValueError is the user's: raised, naming the point
-            if models.is_tendon(true_plant):  # a stable count (not searched down to the least)
-                n = tendons.recommended_substeps(true_plant, cfg.dt, cfg.integrator)
-            else:
-                auto_rigid = cfg.model == "auto" and plants_mod.is_rigid(true_plant)
-                rigid = cfg.model == "rigid" or auto_rigid
-                n = stability.minimum_stable_substeps(
-                    true_plant, cfg.dt, cfg.integrator, rigid, cfg.substeps or 1
-                )
+            n = max(_stable_substeps(cfg, p) for p in point_plants)
             resolved_of[key] = (cfg, None, n)
-    # Automatic substeps: each point at its own true plant's count, as `jf.simulate` and
-    # `jf.make_cost` run it; points with the same count share one program.
+    # Automatic substeps: each point at its own count, as `jf.simulate` and `jf.make_cost` run
+    # it; points with the same count share one program.
     programs, program_of = [], {}
     for key, (cfg, resolved, n) in resolved_of.items():
         if resolved is None:

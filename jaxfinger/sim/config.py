@@ -156,6 +156,21 @@ class SimConfig:
             substeps = max(needed)
         return dataclasses.replace(self, substeps=int(substeps), model=model)
 
+    def resolve_for(self, plant: Plant, scenario=None) -> SimConfig:
+        """`resolve` for the nominal `plant` and, for a concrete `scenario` whose
+        `inertia_scale` is not 1, its true plant (`models.scale_inertia`): the plant that is
+        integrated, as tuning, `simulate_batch` and `jf.sweep` resolve (a lighter true plant
+        can need more substeps than the nominal one)."""
+        scale = getattr(scenario, "inertia_scale", 1.0)
+        if scenario is None or not is_concrete(scale):
+            return self.resolve(plant)
+        value = np.asarray(scale, dtype=float)
+        # A scale that is 1, or not a finite positive number (the scenario's own check names
+        # it, after this), adds no plant.
+        if np.all(value == 1.0) or not (np.all(np.isfinite(value)) and np.all(value > 0)):
+            return self.resolve(plant)
+        return self.resolve(plant, models.scale_inertia(plant, scale))
+
     def _check_stable(self, plant: Plant, rigid: bool) -> None:
         dt, n, integrator = self.dt, self.substeps, self.integrator
         radius = stability.step_spectral_radius(plant, dt / n, integrator, rigid)

@@ -126,7 +126,8 @@ def make_cost(*args, objective: Objective | str | None = None, checkpoint: bool 
 
     `make_cost(plant, controller, scenario=None, config=None, objective="paper", **settings)`:
     a `BoundCost`, `gains -> ()`, with `config` (or its fields as keywords: `t_final`, `dt`,
-    `substeps`, `integrator`, `model`) resolved against `plant`.
+    `substeps`, `integrator`, `model`) resolved against `plant` and the scenario's true plant
+    (`SimConfig.resolve_for`).
 
     Default objective: the paper's eq. (38) with `w1 = 0.999`, `w2 = 0.001` (`jf.Objective`).
     A diverged rollout costs `inf`. `checkpoint`: `jax.checkpoint` the scan body (bounded
@@ -153,7 +154,7 @@ def make_cost(*args, objective: Objective | str | None = None, checkpoint: bool 
     if rest:
         raise TypeError("make_cost(plant, controller, scenario, config) takes 4 positional args")
     scenario = scenarios.nominal() if scenario is None else scenario
-    cfg = config_of(config, settings).resolve(plant)
+    cfg = config_of(config, settings).resolve_for(plant, scenario)
     if is_concrete(scenario):
         scenarios.check(scenario, cfg.dt)
     _check_window_inside(objective, cfg)

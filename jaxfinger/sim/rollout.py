@@ -105,7 +105,8 @@ def simulate(
       scenario: reference, disturbance, initial error, inertia scale, key; default
         `jf.scenarios.nominal()`.
       config: a `SimConfig`; or give its fields as keywords (`t_final=2.0`, `dt`, `substeps`,
-        `integrator`, `model`; defaults: 6 s, 1 ms, recommended, RK4, auto).
+        `integrator`, `model`; defaults: 6 s, 1 ms, recommended, RK4, auto), resolved for the
+        plant and the scenario's true plant (`SimConfig.resolve_for`).
       jit: compile (default); `False` runs the same code op by op.
 
     Returns:
@@ -126,7 +127,7 @@ def simulate(
         gains = controller.gains(**gains)
     scenario = scenarios.nominal() if scenario is None else scenario
     controller.validate(gains, n_joints=models.n_joints(plant))
-    cfg = config_of(config, settings).resolve(plant)
+    cfg = config_of(config, settings).resolve_for(plant, scenario)
     if is_concrete(scenario):
         scenarios.check(scenario, cfg.dt)
     # One jit cache entry whatever the leaf types: Python floats (weakly typed, e.g.
