@@ -24,18 +24,22 @@ optax, `jf.plotting` matplotlib), so `import jaxfinger` itself is instant and th
 can install its Ctrl-C handling before anything heavy is imported. Importing it also applies
 jaxfinger's XLA:CPU defaults (`jaxfinger.runtime`: multi-output fusion, the single-kernel loop
 path, one host device per core) if JAX has not started yet; `JAXFINGER_XLA_DEFAULTS=0` turns
-them off.
+them off. It turns on JAX's persistent compilation cache in the folder the command line uses
+(`jaxfinger.io.compile_cache`, `~/.cache/jaxfinger/jax`); `JAXFINGER_NO_CACHE=1` turns it off.
 """
 
 from importlib import import_module as _import_module
 
 from . import runtime
+from .io import compile_cache as _compile_cache
 
 __version__ = "0.1.0"
 
 # The fast XLA:CPU defaults must be in the environment before JAX starts its backend
 # (docs/performance.md; opt out with JAXFINGER_XLA_DEFAULTS=0).
 runtime.apply_defaults()
+# The persistent compilation cache, shared with the CLI (opt out with JAXFINGER_NO_CACHE=1).
+_compile_cache.enable()
 
 # Public names: name -> (module, attribute or None for the module itself), loaded on first use.
 _LAZY = {
@@ -100,6 +104,7 @@ _LAZY = {
     "io": ("jaxfinger.io", None),
     "cli": ("jaxfinger.cli", None),
     "runtime": ("jaxfinger.runtime", None),
+    "compile_cache": ("jaxfinger.io.compile_cache", None),
 }
 
 

@@ -5,16 +5,36 @@ any test module is imported, so module-level arrays and every test are float64 u
 asks for the `float32` fixture, which switches JAX back to its default (float32) for that test
 only. Subprocesses started by a test get their own JAX configuration.
 
+Compilation cache: `import jaxfinger` turns on JAX's persistent compilation cache
+(`jaxfinger.io.compile_cache`). The session points it at a temporary folder of its own (unless
+`JAXFINGER_CACHE_DIR` is set), shared by the test process and the processes it starts, and
+deletes it at the end, so the tests never write into the user's `~/.cache`.
+
 Markers: `slow` marks the tests left out of the fast subset (`python -m pytest -m "not slow"`);
 the full suite (`python -m pytest`) runs them all.
 """
 
+import os
+import shutil
+import tempfile
+
 import jax
 import pytest
+
+# Before any test module imports jaxfinger (which reads it); children inherit it.
+_CACHE = None
+if not os.environ.get("JAXFINGER_CACHE_DIR"):
+    _CACHE = tempfile.mkdtemp(prefix="jaxfinger-test-cache-")
+    os.environ["JAXFINGER_CACHE_DIR"] = _CACHE
 
 
 def pytest_configure(config):
     jax.config.update("jax_enable_x64", True)
+
+
+def pytest_unconfigure(config):
+    if _CACHE is not None:
+        shutil.rmtree(_CACHE, ignore_errors=True)
 
 
 @pytest.fixture

@@ -1,12 +1,12 @@
 """What every subcommand shares: the program name, the user-error type, the parser class and the
 common options (`--x64`, `--no-cache`).
 
-Compilation cache: the command line keeps JAX's persistent compilation cache in a per-user
-folder, `$JAXFINGER_CACHE_DIR`, else `$XDG_CACHE_HOME/jaxfinger/jax`, else
-`~/.cache/jaxfinger/jax`, so a second run of the same command loads its compiled programs instead
-of compiling them again. Opt out with `--no-cache` or `JAXFINGER_NO_CACHE=1`. `cli.main(argv)`
-called from Python (tests, notebooks) leaves JAX's process-wide configuration alone unless
-`JAXFINGER_CACHE_DIR` is set.
+Compilation cache: `import jaxfinger` keeps JAX's persistent compilation cache in a per-user
+folder (`jaxfinger.io.compile_cache`: `$JAXFINGER_CACHE_DIR`, else
+`$XDG_CACHE_HOME/jaxfinger/jax`, else `~/.cache/jaxfinger/jax`), so a second run of the same
+command loads its compiled programs instead of compiling them again. Opt out with `--no-cache`
+or `JAXFINGER_NO_CACHE=1`. `cli.main(argv)` called from Python (tests, notebooks) leaves JAX's
+process-wide configuration as `import jaxfinger` set it (`--no-cache` then changes nothing).
 
 Several processes (`tune`, `sweep`): `--coordinator HOST:PORT --num-processes N --process-id I`
 (or `JAXFINGER_COORDINATOR` / `JAXFINGER_NUM_PROCESSES` / `JAXFINGER_PROCESS_ID`, JAX's
@@ -25,6 +25,8 @@ import os
 import re
 import sys
 from typing import Any
+
+from ..io import compile_cache
 
 PROG = "jaxfinger"
 
@@ -84,54 +86,22 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def cache_dir() -> str:
-    """The per-user folder of the persistent compilation cache (see the module docstring)."""
-    if os.environ.get("JAXFINGER_CACHE_DIR"):
-        return os.path.abspath(os.environ["JAXFINGER_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "jaxfinger", "jax")
-
-
-def enable_cache() -> str | None:
-    """Point JAX's persistent compilation cache at `cache_dir()`; its path, or None (unusable).
-
-    Every compiled program is cached (no minimum compile time), keyed by JAX on the program, the
-    JAX version and the device, so a stale entry is never used.
-    """
-    import jax
-
-    folder = cache_dir()
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError:
-        return None  # no cache is slower, never wrong
-    if not os.access(folder, os.W_OK):
-        return None
-    jax.config.update("jax_compilation_cache_dir", folder)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return folder
-
-
 def apply_common_options(args: Any, *, entry_point: bool = True) -> None:
     """Apply the common options; call right after parsing, before any array exists.
 
-    `--x64` switches JAX's global flag for the rest of the process; the compilation cache is
-    switched on unless `--no-cache` / `JAXFINGER_NO_CACHE=1`, at the process entry point only
-    (`entry_point`) or when `JAXFINGER_CACHE_DIR` is set.
+    `--x64` switches JAX's global flag for the rest of the process. The compilation cache is
+    on from `import jaxfinger` (`jaxfinger.io.compile_cache`); `--no-cache` /
+    `JAXFINGER_NO_CACHE=1` turn it off at the process entry point only (`entry_point`).
     """
     if args.x64:
         import jax
 
         jax.config.update("jax_enable_x64", True)
-    opted_out = getattr(args, "no_cache", False) or os.environ.get(
-        "JAXFINGER_NO_CACHE", ""
-    ) not in (
-        "",
-        "0",
-    )
-    if not opted_out and (entry_point or os.environ.get("JAXFINGER_CACHE_DIR")):
-        enable_cache()
+    if getattr(args, "no_cache", False) or compile_cache.opted_out():
+        if entry_point:
+            compile_cache.disable()
+    else:
+        compile_cache.enable()  # already done by `import jaxfinger`: idempotent
 
 
 def add_distributed_options(parser: argparse.ArgumentParser) -> None:
