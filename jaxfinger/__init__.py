@@ -94,6 +94,7 @@ _LAZY = {
     "distributed": ("jaxfinger.scale.distributed", None),
     "sensitivity": ("jaxfinger.scale.sensitivity", "sensitivity"),
     "sweep": ("jaxfinger.scale.sweep", "sweep"),
+    "evaluate": ("jaxfinger.scale.evaluate", "evaluate"),
     "checkpoint": ("jaxfinger.io.checkpoint", None),
     "progress": ("jaxfinger.io.progress", None),
     "provenance": ("jaxfinger.io.provenance", None),

@@ -92,6 +92,7 @@ def _pure_cost(controller: Controller, config: SimConfig, objective: Objective, 
         f"cost(gains, plant, scenario) -> (): {objective.kind} of {controller.name} over "
         f"{config.t_final:g} s (inf when the rollout diverges)."
     )
+    cost.controller = controller  # static; lets `jf.evaluate` check the gains' type up front
     return cost
 
 
