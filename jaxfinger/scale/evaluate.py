@@ -78,6 +78,7 @@ def evaluate(
         raise TypeError(f"cost must be a BoundCost or cost(gains, plant, scenario), got {cost!r}")
     controller = getattr(pure, "controller", None)
     mesh = _local_mesh() if mesh is None else mesh
+    plant, scenario = _replicated((plant, scenario), mesh)
     if space is None:
         _check_gains(gains, controller)
         return _evaluator(pure, None, mesh)(gains, plant, scenario)
@@ -111,6 +112,26 @@ def _check_gains(gains, controller) -> None:
         raise ValueError(
             f"gains: every gain needs the same leading batch size B >= 1, got shapes {shapes}"
         )
+
+
+# Plant and scenario already copied to every device, by the identity of their leaves (kept
+# alive here, so an id is not reused); only immutable leaves: JAX arrays and scalars.
+_PLACED: dict = {}
+_IMMUTABLE = (jax.Array, float, int, bool, np.generic)
+
+
+def _replicated(data, mesh: Mesh):
+    """`data` copied to every device of `mesh`, once per data (a copy costs ~ms per call)."""
+    leaves, treedef = jax.tree.flatten(data)
+    if not all(isinstance(leaf, _IMMUTABLE) for leaf in leaves):
+        return data  # a NumPy array may change in place: staged afresh by every call
+    key = (mesh, treedef, tuple(map(id, leaves)))
+    if key not in _PLACED:
+        if len(_PLACED) >= 16:
+            _PLACED.pop(next(iter(_PLACED)))
+        placed = jax.device_put(jax.device_get(data), sharding.replicated_sharding(mesh))
+        _PLACED[key] = (leaves, placed)
+    return _PLACED[key][1]
 
 
 @functools.cache

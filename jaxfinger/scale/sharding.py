@@ -234,7 +234,12 @@ def shard_evaluate(
         # Eager: stage through the host, so every transfer is a plain copy and the compiled
         # program, whose rows are independent, contains no collective.
         x = jax.tree.map(lambda a: pad_rows(np.asarray(a), n_padded), x)
-        return jax.device_put(x, sharded), *jax.device_put(jax.device_get(args), replicated)
+
+        def host(a):  # arrays already replicated on this mesh stay where they are
+            placed = isinstance(a, jax.Array) and a.sharding == replicated
+            return a if placed else jax.device_get(a)
+
+        return jax.device_put(x, sharded), *jax.device_put(jax.tree.map(host, args), replicated)
 
     def compile(x, *args) -> None:
         """Compiles the program ``evaluate(x, *args)`` will run (no evaluation)."""
