@@ -106,9 +106,9 @@ def _run_child(step: str, folder: str, t_final: float) -> dict:
     return out
 
 
-def first_calls(t_final: float, repeats: int) -> dict:
+def first_calls(t_final: float, repeats: int, steps=STEPS) -> dict:
     result = {}
-    for step in STEPS:
+    for step in steps:
         rows = {"cold": [], "warm": []}
         for _ in range(repeats):
             folder = tempfile.mkdtemp(prefix="jaxfinger-first-call-")
@@ -127,15 +127,22 @@ def _summary(result: dict) -> dict:
         values = [r[key] for r in result[step][kind] if key in r]
         return min(values) if values else None
 
+    def pair(step, key):
+        return {k: best(step, k, key) if step in result else None for k in ("cold", "warm")}
+
     out = {}
-    for step in STEPS:
+    for step in result:
         key = "import_jaxfinger_s" if step == "import" else "call_s"
         out[step] = {kind: best(step, kind, key) for kind in ("cold", "warm")}
-    out["import_jax"] = {k: best("import", k, "import_jax_s") for k in ("cold", "warm")}
-    out["tune_first_progress"] = {k: best("tune", k, "first_progress_s") for k in ("cold", "warm")}
-    out["goals"] = {
-        "warm_simulate_below_1s": out["simulate"]["warm"] < 1.0,
-        "warm_tune_first_progress_below_2s": out["tune_first_progress"]["warm"] < 2.0,
+    out["import_jax"] = pair("import", "import_jax_s")
+    out["tune_first_progress"] = pair("tune", "first_progress_s")
+    warm_simulate, warm_tune = (
+        pair("simulate", "call_s")["warm"],
+        out["tune_first_progress"]["warm"],
+    )
+    out["goals"] = {  # measured after `import jax` (its own time is import_jax)
+        "warm_simulate_below_1s": None if warm_simulate is None else warm_simulate < 1.0,
+        "warm_tune_first_progress_below_2s": None if warm_tune is None else warm_tune < 2.0,
     }
     return out
 
@@ -185,16 +192,20 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=2, help="cold/warm pairs per step")
     p.add_argument("--t-final", type=float, default=6.0, help="horizon, s")
     p.add_argument("--smoke", action="store_true", help="0.2-s horizon, one repeat, small sizes")
+    p.add_argument("--steps", default=",".join(STEPS), help="comma-separated subset of steps")
     p.add_argument("--skip-throughput", action="store_true")
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
         print(json.dumps(_child(args.child, args.t_final)))
-        return 0
+        return None
     if args.smoke:
         args.t_final, args.repeats = 0.2, 1
     record = {"uptime_before": os.popen("uptime").read().strip(), "t_final_s": args.t_final}
-    record["first_calls"] = first_calls(args.t_final, args.repeats)
+    steps = tuple(args.steps.split(","))
+    if not set(steps) <= set(STEPS):
+        p.error(f"--steps must be a subset of {','.join(STEPS)}")
+    record["first_calls"] = first_calls(args.t_final, args.repeats, steps)
     record["summary"] = _summary(record["first_calls"])
     print(json.dumps(record["summary"]), flush=True)
     record["uptime_mid"] = os.popen("uptime").read().strip()
@@ -208,8 +219,8 @@ def main(argv=None) -> int:
     record["command"] = [sys.executable, *sys.argv]
     provenance.atomic_write_json(args.out, record)
     print(f"wrote {args.out}")
-    return 0
+    return record
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

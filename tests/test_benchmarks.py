@@ -133,3 +133,12 @@ def test_pso_smoke(tmp_path):
     assert np.isfinite(data["summary"]["pyswarms + python_loop"]["median_final_cost"])
     assert data["large"]["rollouts_per_s"] > 0
     assert (tmp_path / "pso.json").exists()
+
+
+def test_first_call_smoke(tmp_path):
+    F = _load("first_call")
+    out = tmp_path / "first_call.json"
+    data = F.main(["--smoke", "--steps", "import,simulate", "--skip-throughput", "--out", str(out)])
+    assert out.exists() and data["summary"]["simulate"]["warm"] > 0
+    rows = data["first_calls"]["simulate"]
+    assert rows["cold"][0]["cache"] and rows["warm"][0]["cache"]
