@@ -133,3 +133,18 @@ def test_cache_dir_follows_the_environment(tmp_path):
 def test_the_test_session_never_writes_into_the_users_cache():
     assert compile_cache.status()["folder"] == os.environ["JAXFINGER_CACHE_DIR"]
     assert os.environ["JAXFINGER_CACHE_DIR"] != compile_cache.cache_dir({})
+
+
+@pytest.mark.slow
+def test_the_command_lines_no_cache_leaves_the_folder_empty(tmp_path):
+    folder = tmp_path / "cache"
+    argv = ["simulate", "--t-final", "0.1", "--out", str(tmp_path / "run.npz"), "--no-cache"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxfinger", *argv],
+        env=_env(JAXFINGER_CACHE_DIR=str(folder)),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert _entries(folder) == set()
