@@ -202,7 +202,7 @@ def main(argv=None) -> int:
     if args.smoke:
         args.t_final, args.repeats = 0.2, 1
     record = {"uptime_before": os.popen("uptime").read().strip(), "t_final_s": args.t_final}
-    steps = tuple(args.steps.split(","))
+    steps = tuple(x for x in args.steps.split(",") if x)  # "": the throughput alone
     if not set(steps) <= set(STEPS):
         p.error(f"--steps must be a subset of {','.join(STEPS)}")
     record["first_calls"] = first_calls(args.t_final, args.repeats, steps)
