@@ -97,6 +97,7 @@ def _inputs(args):
 def run(args) -> int:
     """Run `jaxfinger identify` for parsed arguments; returns the exit status."""
     from ..identify import fit, lm, parameters
+    from ..identify.solver import Solver
     from ..io import files, manifest
 
     plant, name, recs, held, free, shared = _inputs(args)
@@ -128,10 +129,10 @@ def run(args) -> int:
         t0 = time.perf_counter()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
+            solver = Solver(lm=lm.Options(max_iterations=args.max_iterations), progress=progress)
             ident = fit.identify(
                 plant, recs, free, shared=shared, substeps=args.substeps, name=name,
-                options=lm.Options(max_iterations=args.max_iterations), validation=held,
-                progress=progress,
+                validation=held, solver=solver,
             )  # fmt: skip
         for w in caught:
             print(f"{PROG} identify: warning: {' '.join(str(w.message).split())}", file=sys.stderr)

@@ -92,7 +92,7 @@ def run(args) -> int:
         raise CLIError(f"--out {args.out} exists and is not a directory")
     from ..dynamics import plants
     from ..scale.axes import as_axes
-    from ..scale.sweep import sweep
+    from ..scale.sweep import Sample, SweepRun, sweep
     from ..sim import scenarios
     from ..sim.config import SimConfig
 
@@ -107,18 +107,15 @@ def run(args) -> int:
             scenario=scenario,
             config=config,
             metrics=tuple(args.metric or ["paper"]),
-            sample=args.sample,
-            n=args.n,
-            seed=args.seed,
-            chunk_size=args.chunk_size,
+            sample=Sample(args.sample, n=args.n, seed=args.seed),
         )
-        result = sweep(
-            axes,
+        run = SweepRun(
             out=args.out,
             resume=args.resume,
-            show_progress=False if args.quiet else None,
-            **kwargs,
+            chunk_size=args.chunk_size,
+            progress=False if args.quiet else None,
         )
+        result = sweep(axes, run=run, **kwargs)
     except (ValueError, OSError) as err:
         raise CLIError(err) from None
     out = result.out

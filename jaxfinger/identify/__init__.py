@@ -7,8 +7,9 @@
 
 One concept per module: `recording` (the data and its files), `response` (the open-loop
 simulation of a recording), `parameters` (the free fields, their transforms, the initial
-states), `lm` (Levenberg–Marquardt), `uncertainty` (covariance, identifiability), `fit`
-(`identify`), `result` (`Identification` and its files), `excitation` (a multisine to record).
+states), `lm` (Levenberg–Marquardt), `solver` (`Solver`: the Jacobian, LM rules, progress),
+`uncertainty` (covariance, identifiability), `fit` (`identify`), `result` (`Identification`
+and its files), `excitation` (a multisine to record).
 
 `jf.identify` is this module and is also callable: `jf.identify(plant, recordings, ...)` is
 `jf.identify.identify(...)` (the public contract names both the function and the module's
@@ -26,11 +27,13 @@ from .lm import Options
 from .recording import Recording, load
 from .response import angles
 from .result import Identification
+from .solver import Solver
 
 __all__ = [
     "Identification",
     "Options",
     "Recording",
+    "Solver",
     "angles",
     "excitation",
     "identify",

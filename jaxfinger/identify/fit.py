@@ -22,10 +22,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _legacy
 from ..dynamics import models, stability, tendons
 from . import lm, parameters, response, uncertainty
 from .recording import Recording
 from .result import Identification
+from .solver import Solver
 
 __all__ = ["identify"]
 
@@ -101,6 +103,20 @@ def _check_recordings(plant, recordings, m: int) -> list[Recording]:
     return recordings
 
 
+#: The previous version's keywords of `Solver` (deprecated): `{old keyword: field}`.
+_SOLVER = {"options": "lm", "progress": "progress", "jacobian": "jacobian"}
+
+
+def _solver(solver, legacy: dict) -> Solver:
+    """The solver (built from the deprecated keywords where given), checked."""
+    solver = _legacy.group("jf.identify", legacy, "solver", solver, Solver,
+                           "jf.identify.Solver", _SOLVER)  # fmt: skip
+    _legacy.refuse_rest("jf.identify", legacy)
+    if not isinstance(solver, Solver | None):
+        raise TypeError(f"solver must be a jf.identify.Solver, got {type(solver).__name__}")
+    return solver or Solver()
+
+
 def identify(
     plant,
     recordings,
@@ -111,11 +127,10 @@ def identify(
     bounds=None,
     substeps: int | None = None,
     integrator: str = "rk4",
-    options: lm.Options | None = None,
     validation=(),
-    progress=None,
     name: str | None = None,
-    jacobian: str = "autodiff",
+    solver: Solver | None = None,
+    **legacy,
 ) -> Identification:
     """Fit the free fields of `plant` to recordings by output error (Levenberg–Marquardt).
 
@@ -130,23 +145,24 @@ def identify(
       bounds: `{field: (low, high)}` boxes in the field's units (the fit stays inside).
       substeps: plant substeps per sample; None: the start plant's recommended count.
       integrator: `"rk4"` or `"euler"`.
-      options: LM stopping rules (`identify.lm.Options`; None: its defaults).
       validation: held-out recordings: after the fit, only their initial states are fitted
         (the identified plant fixed), and their residual RMS is reported.
-      progress: `callable(iteration, cost, lambda)` after each LM iteration, or None.
       name: the plant's name for the files (default: the preset name, or the type's name).
-      jacobian: `"autodiff"` (`jax.jacfwd`, default) or `"finite_differences"` (forward
-        differences, one rollout per unknown per Jacobian: MuJoCo sysid's method, kept for
-        comparison).
+      solver: `jf.identify.Solver(jacobian, lm, progress)`: the Jacobian ("autodiff" or
+        "finite_differences"), the LM rules (`jf.identify.Options`) and a progress callback
+        (default `Solver()`).
+      **legacy: the previous version's keywords `options`, `progress`, `jacobian`, deprecated:
+        they become a `Solver` with a `DeprecationWarning`.
 
     Returns:
       An `Identification` (`.plant`, `.values`, `.std`, `.ci95`, `.correlation`, `.rms`, ...).
 
     Raises:
       ValueError: one line: an unknown field, a recording of the wrong size, a bad start.
+      TypeError: an unknown keyword.
     """
-    if jacobian not in ("autodiff", "finite_differences"):
-        raise ValueError(f"jacobian must be 'autodiff' or 'finite_differences', got {jacobian!r}")
+    solver = _solver(solver, legacy)
+    jacobian, options, progress = solver.jacobian, solver.lm, solver.progress
     if isinstance(plant, str):
         name = name or plant
     plant = models.as_plant(plant)

@@ -35,7 +35,11 @@ hyperparameters), which is what :func:`minimize_batch` does::
     final, history = jax.vmap(lambda s: pso.run(f, s, pso.PSOParams(), 30))(states)
 
 :func:`minimize` is the convenient front end: a host loop around one jitted iteration, with
-stall stopping, a progress line and atomic checkpoints that resume bitwise exactly.
+stall stopping, a progress line and atomic checkpoints that resume bitwise exactly; its options
+are objects (:class:`Swarm`, :class:`Stopping`, ``jf.LoopControl``)::
+
+    res = pso.minimize(f, lower, upper, key=key, swarm=pso.Swarm(n_particles=40, n_iterations=100),
+                       stop=pso.Stopping(ftol=1e-9), run=jf.LoopControl(checkpoint="pso.npz"))
 
 Log-scale search: coordinates flagged in ``scale`` are searched in ``log10`` space, so a gain
 in ``[1e-6, 1]`` is explored uniformly over its six decades. The state (positions, velocities,
@@ -52,7 +56,8 @@ Failed evaluations: non-finite fitness (NaN, +-inf, e.g. a diverged simulation) 
 The pieces, one concept a module: :mod:`~jaxfinger.optim.pso_types` (hyperparameters, state,
 history, result), :mod:`~jaxfinger.optim.pso_checks` (argument checks),
 :mod:`~jaxfinger.optim.pso_ask_tell` (init / ask / tell), :mod:`~jaxfinger.optim.pso_scan`
-(one iteration, :func:`run`), :mod:`~jaxfinger.optim.pso_step` (the host loop's compiled
+(one iteration, :func:`run`), :mod:`~jaxfinger.optim.pso_options` (:class:`Swarm`,
+:class:`Stopping`), :mod:`~jaxfinger.optim.pso_step` (the host loop's compiled
 iteration), :mod:`~jaxfinger.optim.pso_checkpoint`, :mod:`~jaxfinger.optim.pso_minimize`
 and :mod:`~jaxfinger.optim.pso_batch`; import their public names from here.
 """
@@ -66,6 +71,7 @@ from .pso_batch import minimize_batch
 from .pso_checks import _check_bounds_mode as _check_bounds_mode
 from .pso_checks import _check_params as _check_params
 from .pso_minimize import minimize
+from .pso_options import Stopping, Swarm
 from .pso_scan import run
 from .pso_types import (
     BOUNDS_MODES,
@@ -84,6 +90,8 @@ __all__ = [
     "PSOState",
     "PSOHistory",
     "PSOResult",
+    "Swarm",
+    "Stopping",
     "DEFAULT_PARAMS",
     "PAPER_PARAMS",
     "CONSTRICTION_PARAMS",

@@ -13,12 +13,15 @@ from typing import Any
 import jax
 import numpy as np
 
+from .. import _legacy
 from ..io import checkpoint
 from ..io import progress as progress_lib
 from . import driver
+from .loop_control import LEGACY_KEYWORDS, LoopControl
 from .pso_ask_tell import best_position, init
 from .pso_checkpoint import _empty_row, _load_checkpoint, _run_meta, _save, _stack_history
-from .pso_checks import _check_bounds_mode, _check_params, _check_positive_int
+from .pso_checks import _check_params, _check_positive_int
+from .pso_options import Stopping, Swarm
 from .pso_step import _compile_split_step, _place_for_step, _split_step, _step, _uses_devices
 from .pso_types import Array, PSOHistory, PSOParams, PSOResult, PSOState
 
@@ -37,22 +40,13 @@ def minimize(
     *,
     key: Array,
     data: tuple = (),
-    n_particles: int = 20,
-    n_iterations: int = 30,
-    params: PSOParams | None = None,
+    swarm: Swarm | None = None,
     scale: Any = None,
-    bounds: str = "reflect",
-    ftol: float | None = None,
-    stall_window: int = 10,
-    progress: bool = False,
-    checkpoint_path: str | os.PathLike | None = None,
-    checkpoint_every: int | None = None,
-    resume: bool = False,
-    evaluate: Callable | None = None,
-    callback: Callable[[int, PSOState, PSOHistory], Any] | None = None,
-    stop_after: int | None = None,
     x0: Any = None,
-    fingerprint: dict | None = None,
+    evaluate: Callable | None = None,
+    stop: Stopping | None = None,
+    run: LoopControl | None = None,
+    **legacy,
 ) -> PSOResult:
     """Minimises ``f`` over the box ``[lower, upper]`` with PSO.
 
@@ -71,41 +65,27 @@ def minimize(
         data: extra arguments of ``f`` (a tuple of pytrees: plant, scenarios, base gains...),
             passed to the compiled iteration as data, so one compilation serves every data of
             the same shapes.
-        n_particles: swarm size ``>= 1``.
-        n_iterations: total iterations ``>= 1``; also the horizon of the inertia schedule.
-        params: hyperparameters (default :data:`DEFAULT_PARAMS`, the general-purpose values;
-            :data:`PAPER_PARAMS` for the paper's).
+        swarm: :class:`Swarm` (size, iterations, hyperparameters, bound handling; default
+            ``Swarm()``: 20 particles, 30 iterations, :data:`DEFAULT_PARAMS`, "reflect").
         scale: optional (dim,) bool; True searches that coordinate in log10 space.
-        bounds: bound handling, one of :data:`BOUNDS_MODES` (default ``"reflect"``).
-        ftol: stall stopping: stop when the global best improved by less than ``ftol``
-            (absolute) over the last ``stall_window`` iterations. ``None`` disables it.
-        stall_window: iterations over which the improvement is measured (``>= 1``).
-        progress: print a progress line (see :mod:`jaxfinger.progress`) to stderr.
-        checkpoint_path: file for atomic checkpoints (``.npz``) of the state, history and
-            settings. Written every ``checkpoint_every`` iterations, at the end, and on
-            ``KeyboardInterrupt`` (which is then re-raised).
-        checkpoint_every: checkpoint period in iterations (``None``: only at the end and on
-            interrupt). Needs ``checkpoint_path``.
-        resume: continue from ``checkpoint_path`` if it exists (start fresh if it does not, so
-            a preemptible job can always pass ``resume=True``). The result is bitwise equal to
-            the uninterrupted run. The checkpoint must come from the same key, bounds, scale,
-            swarm size, ``n_iterations``, params and bounds mode (else ``ValueError``).
+        x0: optional (dim,) start inside the box (user space), evaluated as particle 0 of the
+            first iteration (see :func:`init`), so the result is never worse than it.
         evaluate: optional batched fitness, ``evaluate(x, *data)``: (n, dim) positions -> (n,)
             fitness, used instead of ``vmap(f)``. Must be traceable; it runs inside the jitted
             iteration, except an evaluator of :func:`jaxfinger.scale.sharding.shard_evaluate`,
             which is called eagerly between the jitted ask and tell (no collective; the same
             bits for any device count).
-        callback: optional ``callback(iteration, state, row)`` called on the host after every
-            iteration (1-based count, new state, this iteration's history row). Raising
-            ``KeyboardInterrupt`` in it acts like Ctrl-C.
-        stop_after: stop once this many iterations (in total) have run, without changing the
-            inertia schedule (which spans ``n_iterations``); with ``checkpoint_path`` a later
-            ``resume=True`` call continues exactly. For time-sliced jobs.
-        x0: optional (dim,) start inside the box (user space), evaluated as particle 0 of the
-            first iteration (see :func:`init`), so the result is never worse than it.
-        fingerprint: optional ``{component: digest}`` of what defines the problem (e.g.
-            :func:`jaxfinger.io.fingerprint.of` of the plant, data and objective), stored in
-            the checkpoint; resuming with any component different is a ``ValueError`` naming it.
+        stop: :class:`Stopping` (stall stopping, a time slice; default: neither).
+        run: ``jf.LoopControl``: progress line, ``callback(iteration, state, row)`` (1-based
+            count, new state, this iteration's history row), a checkpoint file, ``resume``
+            and a ``fingerprint``. A resumed run is bitwise equal to the uninterrupted one;
+            the checkpoint must come from the same key, bounds, scale, swarm and x0, else a
+            ``ValueError`` names what differs.
+        **legacy: the keywords of the previous version (``n_particles``, ``n_iterations``,
+            ``params``, ``bounds``; ``ftol``, ``stall_window``, ``stop_after``; ``progress``,
+            ``checkpoint_path``, ``checkpoint_every``, ``resume``, ``callback``,
+            ``fingerprint``), deprecated: each group becomes its object with a
+            ``DeprecationWarning``.
 
     Returns:
         A :class:`PSOResult`. If no evaluation was finite (e.g. ``f`` is NaN everywhere),
@@ -114,18 +94,19 @@ def minimize(
     Raises:
         ValueError: on invalid arguments (the message names the parameter) or a checkpoint
             that does not match the run.
+        TypeError: an unknown keyword.
         KeyboardInterrupt: re-raised after checkpointing.
     """
+    swarm, stop, run = _options(swarm, stop, run, legacy)
+    n_particles, n_iterations, bounds = swarm.n_particles, swarm.n_iterations, swarm.bounds
+    ftol, stall_window = stop.ftol, stop.stall_window
+    progress, callback, checkpoint_path = run.progress, run.callback, run.checkpoint
+    checkpoint_every, resume, fingerprint = run.every, run.resume, run.fingerprint
     _check_functions(f, data, evaluate)
-    n_particles = _check_positive_int("n_particles", n_particles)
-    n_iterations = _check_positive_int("n_iterations", n_iterations)
-    stall_window = _check_positive_int("stall_window", stall_window)
-    _check_bounds_mode(bounds)
-    if ftol is not None and not (np.isfinite(ftol) and ftol >= 0):
-        raise ValueError(f"ftol must be None or a finite number >= 0, got {ftol!r}")
-    checkpoint_every = _check_checkpointing(checkpoint_path, checkpoint_every, resume, fingerprint)
-    stop_after = _check_stop_after(stop_after, n_iterations)
-    params = _scalar_params(params)
+    if checkpoint_path is not None:
+        checkpoint.check_path(checkpoint_path)  # a folder in its place fails before any work
+    stop_after = _check_stop_after(stop.stop_after, n_iterations)
+    params = _scalar_params(swarm.params)
     f_static = None if evaluate is not None else f  # f is unused then: keep the cache key small
 
     state = init(key, lower, upper, n_particles, params, scale, n_iterations=n_iterations, x0=x0)
@@ -154,11 +135,11 @@ def minimize(
         empty_row=empty_row,
         record=ftol is not None or progress or callback is not None,
     )
-    stop = n_iterations if stop_after is None else stop_after
-    compile_time_s = loop.compile(stop)
+    last = n_iterations if stop_after is None else stop_after
+    compile_time_s = loop.compile(last)
     run_time_s = _drive(
         loop,
-        stop=stop,
+        stop=last,
         n_iterations=n_iterations,
         stalled=lambda: _stalled(loop.best_trace, ftol, stall_window),
         progress=progress,
@@ -182,19 +163,23 @@ def _check_functions(f: Callable | None, data: tuple, evaluate: Callable | None)
         raise ValueError("evaluate must be callable: (n, dim) positions -> (n,) fitness")
 
 
-def _check_checkpointing(checkpoint_path, checkpoint_every, resume, fingerprint) -> int | None:
-    """Checks the checkpoint arguments (the path before any work); `checkpoint_every` as int."""
-    if checkpoint_every is not None:
-        checkpoint_every = _check_positive_int("checkpoint_every", checkpoint_every)
-        if checkpoint_path is None:
-            raise ValueError("checkpoint_every requires checkpoint_path")
-    if resume and checkpoint_path is None:
-        raise ValueError("resume=True requires checkpoint_path")
-    if checkpoint_path is not None:
-        checkpoint.check_path(checkpoint_path)  # a folder in its place fails before any work
-    if fingerprint is not None and not isinstance(fingerprint, dict):
-        raise ValueError(f"fingerprint must be None or a dict, got {type(fingerprint).__name__}")
-    return checkpoint_every
+#: The previous version's keywords of each option object: `{old keyword: field}`.
+_SWARM = {k: k for k in ("n_particles", "n_iterations", "params", "bounds")}
+_STOPPING = {k: k for k in ("ftol", "stall_window", "stop_after")}
+
+
+def _options(swarm, stop, run, legacy: dict) -> tuple[Swarm, Stopping, LoopControl]:
+    """The option objects (built from the deprecated keywords where given), checked."""
+    name = "pso.minimize"
+    swarm = _legacy.group(name, legacy, "swarm", swarm, Swarm, "pso.Swarm", _SWARM)
+    stop = _legacy.group(name, legacy, "stop", stop, Stopping, "pso.Stopping", _STOPPING)
+    run = _legacy.group(name, legacy, "run", run, LoopControl, "jf.LoopControl", LEGACY_KEYWORDS)
+    _legacy.refuse_rest(name, legacy)
+    for value, kind, param in ((swarm, Swarm, "swarm"), (stop, Stopping, "stop"),
+                               (run, LoopControl, "run")):  # fmt: skip
+        if value is not None and not isinstance(value, kind):
+            raise TypeError(f"{param} must be a {kind.__name__}, got {type(value).__name__}")
+    return swarm or Swarm(), stop or Stopping(), run or LoopControl()
 
 
 def _check_stop_after(stop_after, n_iterations: int) -> int | None:

@@ -9,6 +9,7 @@ import numpy as np
 
 from . import pso as pso_lib
 from .fitness import Evaluator
+from .loop_control import LoopControl
 from .space import from_gains, to_gains, to_user
 from .stage_base import StageContext, StageReport, check_count, key_list, sort_key
 
@@ -87,19 +88,18 @@ class PSO:
             np.asarray(space.upper),
             key=ctx.key,
             data=(ctx.training.data,),
-            n_particles=self.n_particles,
-            n_iterations=self.n_iterations,
-            params=self.pso_params,
+            swarm=pso_lib.Swarm(self.n_particles, self.n_iterations, self.pso_params, self.bounds),
             scale=np.asarray(space.log, dtype=bool),
-            bounds=self.bounds,
-            progress=run.show_progress,
-            checkpoint_path=path,
-            checkpoint_every=run.every if path is not None else None,
-            resume=run.resume,
-            evaluate=ctx.swarm,
-            callback=callback,
             x0=self.x_start(space, start),
-            fingerprint=ctx.fingerprint(self.name),
+            evaluate=ctx.swarm,
+            run=LoopControl(
+                progress=run.show_progress,
+                callback=callback,
+                checkpoint=path,
+                every=run.every if path is not None else None,
+                resume=run.resume,
+                fingerprint=ctx.fingerprint(self.name),
+            ),
         )
         gains_pso = to_gains(space, jnp.asarray(np.asarray(res.best_position)), start)
         gains, selected, finalists = gains_pso, "pso", ()

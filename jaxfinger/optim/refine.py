@@ -50,12 +50,14 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
+from .. import _legacy
 from ..sim.cost import BoundCost
 from . import smoothing as smoothing_lib
+from .loop_control import LEGACY_KEYWORDS, LoopControl
 from .refine_anneal import Smoothing, schedule_fn, smoothing_value
 from .refine_checkpoint import check_resume, run_meta
+from .refine_gradients import Auto, Autodiff, Smoothed, as_gradient
 from .refine_loop import Program, RefineLoop
 from .refine_optimizers import (
     DEFAULT_LEARNING_RATE,
@@ -70,6 +72,7 @@ from .refine_result import RefineHistory, RefineResult, outcome_message
 from .refine_select import Selection, select
 from .refine_step import TrueCost, _lbfgs_step, _probe, _step, _true_cost_x
 from .refine_step import _forward_fn as _forward_fn  # used by tests from this path
+from .refine_stepping import Stepping
 from .reparam import (
     PARAMETRIZATIONS,
     _to_y,
@@ -89,6 +92,7 @@ __all__ = [
     "RefineHistory",
     "RefineResult",
     "Smoothing",
+    "Stepping",
     "PARAMETRIZATIONS",
     "from_box",
     "from_unconstrained",
@@ -107,23 +111,14 @@ def refine(
     space: SearchSpace,
     *,
     data: tuple = (),
-    optimizer: optax.GradientTransformation | None = None,
-    learning_rate: float | None = None,
     n_steps: int = 100,
+    stepping: Stepping | None = None,
+    gradient: str | Autodiff | Smoothed | Auto = "autodiff",
     smoothing: Smoothing | None = None,
-    progress: bool = False,
-    checkpoint_path: str | os.PathLike | None = None,
-    checkpoint_every: int | None = None,
-    resume: bool = False,
-    callback: Callable[[int, dict], Any] | None = None,
-    fingerprint: dict | None = None,
     validation: tuple | None = None,
     noise_floor: float | Callable[[Any, Any], float] | None = None,
-    parametrization: str = "logit",
-    gradient: str = "autodiff",
-    smoothing_scale: float = smoothing_lib.DEFAULT_SCALE,
-    n_pairs: int = smoothing_lib.DEFAULT_PAIRS,
-    key=None,
+    run: LoopControl | None = None,
+    **legacy,
 ) -> RefineResult:
     """Refine the tuned gains of `gains0` by gradient descent on `cost` inside the box.
 
@@ -137,28 +132,17 @@ def refine(
         gains, and the true value of a smoothed gain, stay fixed.
       space: the search space (`jf.tuning.search_space`).
       data: extra arguments of `cost` (a tuple of pytrees).
-      optimizer: "adam" (or None: `DEFAULT_OPTIMIZER`, Adam with its learning rate as data),
-        "lbfgs" (`LBFGS`: L-BFGS with a zoom line search, one update with its line search per
-        step, `jf.value_and_grad` gradients; for smooth costs; with `gradient="auto"` choosing the
-        smoothed gradient it falls back to Adam, reported in `optimizer`), or any optax
-        `GradientTransformation` acting on `y`. L-BFGS and the box: "logit" is unconstrained;
-        "box" line-searches along the projected path `clip(y + t d, 0, 1)` and projects the
-        accepted point (a projection voids the stored value: the next step re-evaluates).
-      learning_rate: Adam's learning rate (default 1e-2; with "lbfgs": its Adam fallback's);
-        not with a custom `optimizer`.
       n_steps: gradient steps (>= 1).
+      stepping: `Stepping(optimizer, learning_rate, parametrization)` (default `Stepping()`:
+        Adam at 1e-2 in the "logit" coordinates).
+      gradient: `jf.Autodiff()` or "autodiff" (default: exact `value_and_grad` through the
+        rollout), `jf.Smoothed(scale, n_pairs, key)` or "smoothed" (antithetic Gaussian
+        smoothing, `jf.optim.smoothing`, `n_pairs` pairs in one vmapped batch per step, scale
+        in decades for log gains, box fraction for linear ones; step `k` draws with
+        `fold_in(key, k)`), or `jf.Auto()` / "auto": both estimates at the start, autodiff
+        when their cosine is >= 0.5 (`smoothing.choose_gradient`), reported in `gradient`,
+        `gradient_cosine`.
       smoothing: optional `Smoothing` schedule of one untuned gain (e.g. `phi`).
-      progress: a progress line per step on stderr.
-      checkpoint_path: `.npz` file for atomic checkpoints of the iterate, optimiser state, best
-        iterate and history (every `checkpoint_every` steps, at the end, on Ctrl-C).
-      checkpoint_every: period in steps (None: at the end and on interrupt only).
-      resume: continue from `checkpoint_path` when it exists; the result equals the
-        uninterrupted run's.
-      callback: `callback(steps_done, info)` after each step, `info` a dict of this step's
-        `cost`, `true_cost`, `grad_norm`, `best`; raising `KeyboardInterrupt` acts like Ctrl-C.
-      fingerprint: optional `{component: digest}` of what defines the problem
-        (`jf.io.fingerprint.of`), stored in the checkpoint; resuming with a different component
-        is a ValueError naming it.
       validation: optional other data of `cost` (e.g. `(batch,)` of other noise seeds): the
         best iterate is then chosen by its cost on this data (one extra forward evaluation per
         step), not on the training realisation it was differentiated on.
@@ -169,15 +153,14 @@ def refine(
         `max(64 eps |cost|, |disagreement of the forward and value_and_grad programs at the
         start|)`. A best iterate that does not beat the start by more than the floor is not an
         improvement: the start comes back (`improved=False`).
-      parametrization: "logit" (default: `y = logit(u)`, saturates on a face) or "box"
-        (`y = u` in [0, 1], projected after each step: moves along a face of the box).
-      gradient: "autodiff" (default: exact `value_and_grad` through the rollout), "smoothed"
-        (antithetic Gaussian smoothing, `jf.optim.smoothing`, `n_pairs` pairs in one vmapped
-        batch per step, scale `smoothing_scale` decades for log gains, box fraction for linear
-        ones), or "auto": both estimates at the start, autodiff when their cosine is >= 0.5
-        (`smoothing.choose_gradient`), reported in `gradient`, `gradient_cosine`.
-      key: PRNG key of the smoothed estimates (default `PRNGKey(0)`; step `k` uses
-        `fold_in(key, k)`, so a resumed run draws the same perturbations).
+      run: `jf.LoopControl`: progress line, `callback(steps_done, info)` (`info` a dict of this
+        step's `cost`, `true_cost`, `grad_norm`, `best`), a checkpoint file of the iterate,
+        optimiser state, best iterate and history, `resume` (the result equals the
+        uninterrupted run's) and a `fingerprint`.
+      **legacy: the previous version's keywords (`optimizer`, `learning_rate`,
+        `parametrization`; `smoothing_scale`, `n_pairs`, `key`; `progress`, `checkpoint_path`,
+        `checkpoint_every`, `resume`, `callback`, `fingerprint`), deprecated: each group
+        becomes its object with a `DeprecationWarning`.
 
     Returns:
       `RefineResult`; without `validation`, `true_cost_after <= true_cost_before` always; with
@@ -186,24 +169,27 @@ def refine(
     Raises:
       ValueError: bad `n_steps`, a start outside the box, a smoothed gain that is tuned or
         unknown, or a checkpoint from another run.
+      TypeError: an unknown keyword.
     """
+    stepping, gradient, run = _options(stepping, gradient, run, legacy)
+    checkpoint_path, resume, fingerprint = run.checkpoint, run.resume, run.fingerprint
     cost, data = _unbind(cost, data)
     opts = check_options(
         gains0,
         space,
-        optimizer=optimizer,
-        learning_rate=learning_rate,
+        optimizer=stepping.optimizer,
+        learning_rate=stepping.learning_rate,
         n_steps=n_steps,
         smoothing=smoothing,
         checkpoint_path=checkpoint_path,
-        checkpoint_every=checkpoint_every,
+        checkpoint_every=run.every,
         resume=resume,
         fingerprint=fingerprint,
-        parametrization=parametrization,
-        gradient=gradient,
-        smoothing_scale=smoothing_scale,
-        n_pairs=n_pairs,
-        key=key,
+        parametrization=stepping.parametrization,
+        gradient=gradient.kind,
+        smoothing_scale=_or(gradient.scale, smoothing_lib.DEFAULT_SCALE),
+        n_pairs=_or(gradient.n_pairs, smoothing_lib.DEFAULT_PAIRS),
+        key=gradient.key,
     )
     dtype = jnp.result_type(float)
     base = as_float_gains(gains0)
@@ -221,10 +207,10 @@ def refine(
     if saved_meta is not None:
         loop.restore(checkpoint_path, saved_meta)
     run_time_s = loop.run(
-        progress=progress,
-        callback=callback,
+        progress=run.progress,
+        callback=run.callback,
         path=checkpoint_path,
-        every=checkpoint_every,
+        every=run.every,
         meta=meta,
     )
     sel = select(
@@ -241,6 +227,36 @@ def refine(
         dtype=dtype,
     )
     return _result(prog, loop, sel, opts.smoothing, run_time_s)
+
+
+#: The previous version's keywords of `Stepping` and of the gradient objects: `{old: field}`.
+_STEPPING = {k: k for k in ("optimizer", "learning_rate", "parametrization")}
+_GRADIENT = {"smoothing_scale": "scale", "n_pairs": "n_pairs", "key": "key"}
+
+
+def _options(stepping, gradient, run, legacy: dict) -> tuple[Stepping, Any, LoopControl]:
+    """The option objects (built from the deprecated keywords where given), checked."""
+    name = "refine.refine"
+    stepping = _legacy.group(name, legacy, "stepping", stepping, Stepping, "refine.Stepping",
+                             _STEPPING)  # fmt: skip
+    if isinstance(gradient, str):
+        kind = type(as_gradient(gradient, name))
+        gradient = _legacy.group(name, legacy, "gradient", None, kind, f"jf.{kind.__name__}",
+                                 _GRADIENT) or kind()  # fmt: skip
+    else:
+        gradient = _legacy.group(name, legacy, "gradient", gradient, None, "jf.Smoothed", _GRADIENT)
+    gradient = as_gradient(gradient, name)
+    run = _legacy.group(name, legacy, "run", run, LoopControl, "jf.LoopControl", LEGACY_KEYWORDS)
+    _legacy.refuse_rest(name, legacy)
+    if not isinstance(stepping, Stepping | None):
+        raise TypeError(f"stepping must be a refine.Stepping, got {type(stepping).__name__}")
+    if not isinstance(run, LoopControl | None):
+        raise TypeError(f"run must be a jf.LoopControl, got {type(run).__name__}")
+    return stepping or Stepping(), gradient, run or LoopControl()
+
+
+def _or(value, default):
+    return default if value is None else value
 
 
 def _unbind(cost, data: tuple):

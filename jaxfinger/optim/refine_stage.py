@@ -14,8 +14,10 @@ import numpy as np
 
 from . import holdout as holdout_lib
 from .fitness import Evaluator
+from .loop_control import LoopControl
+from .refine_gradients import GRADIENTS, Auto, Autodiff, Smoothed, as_gradient
 from .space import to_gains
-from .stage_base import StageContext, StageReport, check_count
+from .stage_base import StageContext, StageReport, check_count, key_list
 
 __all__ = [
     "Auto",
@@ -34,62 +36,11 @@ DEFAULT_LEARNING_RATE = 5e-2
 
 
 @dataclasses.dataclass(frozen=True)
-class Autodiff:
-    """The exact gradient through the rollout (`jf.value_and_grad`)."""
-
-    kind = "autodiff"
-    scale: float | None = None
-    n_pairs: int | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class Smoothed:
-    """A Gaussian-smoothed, antithetic zeroth-order estimate (`jf.optim.smoothing`).
-
-    Attributes:
-      scale: Gaussian scale in decades of each log-scaled gain (box fraction for linear ones).
-      n_pairs: antithetic pairs per step, one vmapped batch.
-    """
-
-    scale: float | None = None
-    n_pairs: int | None = None
-    kind = "smoothed"
-
-    def __post_init__(self):
-        _gradient_options(self)
-
-
-@dataclasses.dataclass(frozen=True)
-class Auto:
-    """Autodiff where it agrees with the smoothed estimate at the start (cosine >= 0.5), else
-    the smoothed one; the choice and the cosine are reported."""
-
-    scale: float | None = None
-    n_pairs: int | None = None
-    kind = "auto"
-
-    def __post_init__(self):
-        _gradient_options(self)
-
-
-def _gradient_options(g) -> None:
-    if g.scale is not None and not (
-        isinstance(g.scale, int | float) and math.isfinite(g.scale) and g.scale > 0
-    ):
-        raise ValueError(f"{type(g).__name__}: scale must be a number > 0, got {g.scale!r}")
-    if g.n_pairs is not None:
-        check_count(type(g).__name__, "n_pairs", g.n_pairs)
-
-
-@dataclasses.dataclass(frozen=True)
 class LBFGS:
     """L-BFGS with a zoom line search (`jf.refine.LBFGS`), for smooth costs; falls back to
     Adam where `Auto` finds the cost rough."""
 
     name = "lbfgs"
-
-
-GRADIENTS = {"auto": Auto, "autodiff": Autodiff, "smoothed": Smoothed}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,17 +79,7 @@ class Refine:
     def __post_init__(self):
         from . import refine as refine_lib  # optax, loaded only for refinement
 
-        if isinstance(self.gradient, str):
-            if self.gradient not in GRADIENTS:
-                raise ValueError(
-                    f"Refine: gradient must be jf.Auto(), jf.Autodiff(), jf.Smoothed() or one of "
-                    f"{list(GRADIENTS)}, got {self.gradient!r}"
-                )
-            object.__setattr__(self, "gradient", GRADIENTS[self.gradient]())
-        if not isinstance(self.gradient, Auto | Autodiff | Smoothed):
-            raise TypeError(
-                "Refine: gradient must be jf.Auto(), jf.Autodiff() or jf.Smoothed(scale, n_pairs)"
-            )
+        object.__setattr__(self, "gradient", as_gradient(self.gradient, "Refine"))
         check_count("Refine", "n_steps", self.n_steps)
         if self.when not in ("auto", "always"):
             raise ValueError(f"Refine: when must be 'auto' or 'always', got {self.when!r}")
@@ -179,6 +120,7 @@ class Refine:
             "parametrization": self.box,
             "smoothing_scale": self.gradient.scale,
             "n_pairs": self.gradient.n_pairs,
+            **({} if self.gradient.key is None else {"gradient_key": key_list(self.gradient.key)}),
             **({} if self.when == "always" else {"when": self.when}),
         }
 
@@ -210,20 +152,18 @@ class Refine:
             noise_floor=functools.partial(
                 _paired_floor, judge, z=holdout_lib.multiple_z(self.n_steps + 1)
             ),
-            gradient=g.kind,
-            parametrization=self.box,
-            **({} if g.scale is None else {"smoothing_scale": g.scale}),
-            **({} if g.n_pairs is None else {"n_pairs": g.n_pairs}),
-            optimizer=self._optimizer,
-            learning_rate=self._learning_rate,
             n_steps=self.n_steps,
+            stepping=refine_lib.Stepping(self._optimizer, self._learning_rate, self.box),
+            gradient=g,
             smoothing=self.smoothing,
-            progress=run.show_progress,
-            checkpoint_path=path,
-            checkpoint_every=run.every if path is not None else None,
-            resume=run.resume,
-            callback=callback,
-            fingerprint=ctx.fingerprint(self.name),
+            run=LoopControl(
+                progress=run.show_progress,
+                callback=callback,
+                checkpoint=path,
+                every=run.every if path is not None else None,
+                resume=run.resume,
+                fingerprint=ctx.fingerprint(self.name),
+            ),
         )
         return StageReport(
             name=self.name,

@@ -33,11 +33,12 @@ import dataclasses
 import functools
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import jax
 import numpy as np
 
+from .. import _legacy
 from .. import controllers as controllers_mod
 from ..controllers.base import Controller, gains_to_dict
 from ..dynamics import models, stability, tendons
@@ -52,9 +53,11 @@ from ..sim.scenarios import Scenario
 from ..sim.summary import METRICS, metric_values, summary_terms
 from . import distributed, sharding, sweep_checks, sweep_store
 from .axes import as_axes, points
+from .sample import Sample
+from .sweep_run import SweepRun
 from .table import SweepResult, build_columns
 
-__all__ = ["SweepResult", "sweep"]
+__all__ = ["Sample", "SweepResult", "SweepRun", "sweep"]
 
 _TRACES: collections.Counter = collections.Counter()  # (controller name, config) -> traces
 
@@ -302,6 +305,27 @@ def _run_plan(
             callback(k + 1, len(plan))
 
 
+#: The previous version's keywords of `Sample` and `SweepRun` (deprecated): `{old: field}`.
+_SAMPLE = {"n": "n", "seed": "seed"}
+_RUN = {k: k for k in ("out", "resume", "chunk_size", "callback")} | {"show_progress": "progress"}
+
+
+def _options(sample, run, legacy: dict) -> tuple[Sample, SweepRun]:
+    """The option objects (built from the deprecated keywords where given), checked."""
+    if isinstance(sample, str):
+        sample = _legacy.group("jf.sweep", legacy, "sample", None, Sample, "jf.Sample", _SAMPLE,
+                               base={"method": sample}) or Sample(sample)  # fmt: skip
+    else:
+        sample = _legacy.group("jf.sweep", legacy, "sample", sample, None, "jf.Sample", _SAMPLE)
+    run = _legacy.group("jf.sweep", legacy, "run", run, SweepRun, "jf.SweepRun", _RUN)
+    _legacy.refuse_rest("jf.sweep", legacy)
+    if not isinstance(sample, Sample):
+        raise TypeError(f"sample must be a jf.Sample or a method name, got {sample!r}")
+    if not isinstance(run, SweepRun | None):
+        raise TypeError(f"run must be a jf.SweepRun, got {type(run).__name__}")
+    return sample, run or SweepRun()
+
+
 def sweep(
     axes,
     controllers="ndo_nftsm",
@@ -313,14 +337,9 @@ def sweep(
     metrics: Sequence[str] = ("paper",),
     weights=(0.999, 0.001),
     window=(0.0, None),
-    sample: str = "grid",
-    n: int | None = None,
-    seed: int = 0,
-    chunk_size: int = 1024,
-    out: str | os.PathLike | None = None,
-    resume: bool = False,
-    show_progress: bool | None = None,
-    callback: Callable[[int, int], None] | None = None,
+    sample: Sample | str = "grid",
+    run: SweepRun | None = None,
+    **legacy,
 ) -> SweepResult:
     """Evaluate `metrics` at every point of `axes` for every controller.
 
@@ -333,20 +352,27 @@ def sweep(
         controller's defaults).
       config: the base `SimConfig` (default `SimConfig(t_final=6.0)`); config axes override.
       metrics: names from `jaxfinger.sim.summary.METRICS`; `weights` of "paper"; `window` (s).
-      sample: "grid", "random" or "sobol" (`n` points, `seed` for "random").
-      chunk_size: rollouts per compiled call (bounded memory).
-      out: folder for the chunk files (resumable), `sweep.csv` and `sweep.npz`.
-      resume: continue the sweep in `out` from its finished chunks.
-      show_progress: a progress line on stderr per chunk (None, the default: when stderr is a
-        terminal or in Jupyter, never in pipes; False: never).
-      callback: `callback(chunks_done, chunks_total)` after every chunk (e.g. to stop).
+      sample: `jf.Sample(method, n, seed)`: the grid (default), or `n` "random" or "sobol"
+        points; a method name alone is `jf.Sample(method)`.
+      run: `jf.SweepRun(out, resume, chunk_size, progress, callback)`: the output folder
+        (resumable chunk files, `sweep.csv`, `sweep.npz`), rollouts per compiled call, the
+        progress line and a per-chunk callback (default `jf.SweepRun()`: nothing written).
+      **legacy: the previous version's keywords (`n`, `seed`; `out`, `resume`, `chunk_size`,
+        `show_progress`, `callback`), deprecated: each group becomes its object with a
+        `DeprecationWarning`.
 
     Returns:
       A `SweepResult`.
+
+    Raises:
+      TypeError: an unknown keyword.
     """
     t_start = time.perf_counter()
+    sample, run = _options(sample, run, legacy)
+    sample, n, seed = sample.method, sample.n, sample.seed
+    out, resume, chunk_size = run.out, run.resume, run.chunk_size
+    show_progress, callback = run.progress, run.callback
     axes = as_axes(axes)
-    sweep_checks.check_options(sample, n, seed, out, resume)
     ctrls = _controllers(controllers)
     sweep_checks.check_size(axes, sample, n, len(ctrls))  # before anything is allocated
     plant = plants_mod.finger() if plant is None else models.as_plant(plant)
@@ -366,8 +392,6 @@ def sweep(
     weights, window = objective.weights, objective.window
     if window[0] > config.t_final - config.dt + 1e-12:
         raise ValueError(f"window starts at {window[0]} s, after the {config.t_final:g} s horizon")
-    if not (isinstance(chunk_size, int) and chunk_size >= 1):
-        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     models.check(plant)
     base_gains = _base_gains(gains, ctrls)
     _check_axes(axes, ctrls, plant, scenario, config)

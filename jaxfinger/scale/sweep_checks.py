@@ -22,21 +22,19 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import numbers
 import os
 
 import numpy as np
 
 from ..dynamics import models
 from ..io import manifest
-from ..io import numbers as io_numbers
 from ..sim import scenarios as scenarios_mod
 
 __all__ = [
     "MAX_ROWS",
     "check_base",
     "check_folder",
-    "check_options",
+    "check_run",
     "check_size",
     "read_spec",
     "rows_digest",
@@ -50,17 +48,16 @@ MAX_ROWS = 10_000_000
 OUTPUTS = ("sweep.csv", "sweep.npz")
 
 
-def check_options(sample: str, n, seed, out, resume) -> None:
-    """`n`, `seed`, `out` and `resume` (one line each)."""
-    if n is not None and (isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1):
-        raise ValueError(f"n must be an integer >= 1 (points of a {sample!r} sample), got {n!r}")
-    io_numbers.check_seed(seed, "seed")
+def check_run(out, resume, chunk_size) -> None:
+    """`out`, `resume` and `chunk_size` of a `SweepRun` (one line each)."""
     if out is not None and not str(os.fspath(out)).strip():
         raise ValueError(f"out must be a folder path (not empty), got {out!r}")
     if not isinstance(resume, bool):
         raise TypeError(f"resume must be True or False, got {resume!r}")
     if resume and out is None:
         raise ValueError("resume=True needs out (the folder of the sweep to continue)")
+    if isinstance(chunk_size, bool) or not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
 
 
 def check_size(axes, sample: str, n, n_controllers: int) -> int:
