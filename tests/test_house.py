@@ -212,3 +212,53 @@ def test_the_analysis_finds_a_cycle_made_by_a_function_level_import(tmp_path):
 def test_the_analysis_sees_every_kind_of_import_in_the_package(edge, kind):
     source, target = edge
     assert target in import_graph()[source], kind
+
+
+# --- public signatures -----------------------------------------------------------------------
+
+MAX_PARAMETERS = 12  # DESIGN.md: more means the options want to be an object
+
+
+def _public_callables():
+    """`(qualified name, callable)` of every public function and method: each module's
+    `__all__` (re-exports included, e.g. `jaxfinger.optim.pso.minimize`). A dataclass's
+    generated `__init__` is left out: its parameters are a record's fields (`TuneResult`,
+    `Identification`), not options."""
+    import dataclasses
+    import importlib
+    import inspect
+
+    for path in sorted((ROOT / "jaxfinger").rglob("*.py")):
+        parts = list(path.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if any(p.startswith("_") for p in parts[1:]) or parts[-1] == "__main__":
+            continue
+        module = importlib.import_module(".".join(parts))
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name, None)
+            members = [(f"{module.__name__}.{name}", obj)]
+            if inspect.isclass(obj):
+                members += [
+                    (f"{module.__name__}.{name}.{m}", f)
+                    for m, f in vars(obj).items()
+                    if not m.startswith("_")
+                    or (m == "__init__" and not dataclasses.is_dataclass(obj))
+                ]
+            for qual, f in members:
+                f = getattr(f, "__func__", f)  # classmethod / staticmethod
+                if inspect.isfunction(f):
+                    yield qual, f
+
+
+def test_no_public_function_takes_more_than_twelve_parameters():
+    import inspect
+
+    found = dict(_public_callables())
+    assert "jaxfinger.optim.pso.minimize" in found and "jaxfinger.scale.sweep.sweep" in found
+    over = {
+        q: n
+        for q, f in found.items()
+        if (n := len(inspect.signature(f).parameters)) > MAX_PARAMETERS
+    }
+    assert not over, f"public functions with more than {MAX_PARAMETERS} parameters: {over}"
