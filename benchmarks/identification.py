@@ -107,10 +107,10 @@ def speed(plant_name: str, t_final: float, fd: bool) -> dict:
     out["n_unknowns"] = int(sum(np.size(getattr(plant, k)) for k in free))
     for mode in ("autodiff", "finite_differences") if fd else ("autodiff",):
         t0 = time.perf_counter()
-        jf.identify(plant, [rec], free=free, jacobian=mode)
+        jf.identify(plant, [rec], free=free, solver=jf.identify.Solver(jacobian=mode))
         first = time.perf_counter() - t0
         t0 = time.perf_counter()
-        ident = jf.identify(plant, [rec], free=free, jacobian=mode)
+        ident = jf.identify(plant, [rec], free=free, solver=jf.identify.Solver(jacobian=mode))
         wall = time.perf_counter() - t0
         out[mode] = {
             "first_call_s": first,

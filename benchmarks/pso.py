@@ -143,9 +143,11 @@ def run_jaxfinger(args, f, lower, upper, log, n_particles, n_iterations, seeds) 
             lower,
             upper,
             key=jax.random.PRNGKey(seed),
-            n_particles=n_particles,
-            n_iterations=n_iterations,
-            params=jf.pso.PSOParams(W_START, W_END, C1, C2, V_MAX_FRAC),  # the paper's
+            swarm=jf.pso.Swarm(
+                n_particles,
+                n_iterations,
+                params=jf.pso.PSOParams(W_START, W_END, C1, C2, V_MAX_FRAC),  # the paper's
+            ),
             scale=log,
             evaluate=evaluate,
         )

@@ -171,9 +171,7 @@ def run_jaxfinger(params, name, dim, seed):
         np.full(dim, hi),
         key=jax.random.PRNGKey(seed),
         data=(o,),
-        n_particles=n,
-        n_iterations=t,
-        params=params,
+        swarm=pso.Swarm(n, t, params=params),
     )
     wall = time.perf_counter() - t0 - res.compile_time_s
     return float(res.best_fitness), wall

@@ -43,11 +43,12 @@ def _child(kind: str, folder: str, n: int) -> None:
             scenario=jf.scenarios.gaussian_noise(),
             config=jf.SimConfig(t_final=0.1),
             metrics=("mse",),
-            sample="random",
-            n=n,
-            chunk_size=8192,
-            out=folder,
-            resume=os.path.exists(os.path.join(folder, "spec.json")),
+            sample=jf.Sample("random", n=n),
+            run=jf.SweepRun(
+                out=folder,
+                resume=os.path.exists(os.path.join(folder, "spec.json")),
+                chunk_size=8192,
+            ),
         )
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         print(json.dumps({"rows": len(res), "maxrss_kib": rss}))
@@ -116,8 +117,8 @@ def bench_map() -> dict:
 
     def run_sweep(i, chunk_size=4096):
         res = jf.sweep({"gains.K": k_values * (1 + 1e-3 * i)}, ctrl, scenario=scen,
-                       config=config, metrics=("mse",), chunk_size=chunk_size,
-                       show_progress=False)  # fmt: skip
+                       config=config, metrics=("mse",),
+                       run=jf.SweepRun(chunk_size=chunk_size, progress=False))  # fmt: skip
         return res["mse"]
 
     t0 = time.perf_counter()
@@ -127,7 +128,7 @@ def bench_map() -> dict:
         scenario=scen,
         config=config,
         metrics=("mse",),
-        show_progress=False,
+        run=jf.SweepRun(progress=False),
     )
     first_s = time.perf_counter() - t0
     times = {"bare": [], "sweep": [], "sweep_chunk_1024": [], "map_K_x_noise": []}
@@ -138,7 +139,7 @@ def bench_map() -> dict:
         times["map_K_x_noise"] += _timed(
             lambda i: jf.sweep(
                 [f"gains.K=log:{5 + i}:500:100", "scenario.noise_std=lin:0:0.3:100"], ctrl,
-                scenario=scen, config=config, metrics=("mse",), show_progress=False,
+                scenario=scen, config=config, metrics=("mse",), run=jf.SweepRun(progress=False),
             )["mse"],
             1,
         )  # fmt: skip

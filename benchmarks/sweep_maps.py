@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     out = files.check_writable_dir(args.out)
     config = jf.SimConfig(t_final=t_final)
     scen = jf.scenarios.gaussian_noise()
-    common = dict(scenario=scen, config=config, metrics=("mse", "max_error"), chunk_size=512)
+    common = dict(scenario=scen, config=config, metrics=("mse", "max_error"))
     dts = "0.0005,0.001,0.002,0.005,0.01" if not args.quick else "0.001,0.005"
     ks = f"plant.tendon_stiffness=log:1:1000:{n}"
     jobs = {
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     record = {"t_final": t_final, "n": n, "scenario": "gaussian_noise", "maps": {}}
     for name, (ctrls, axes) in jobs.items():
         t0 = time.perf_counter()
-        res = jf.sweep(axes, ctrls, show_progress=True, **common)
+        res = jf.sweep(axes, ctrls, run=jf.SweepRun(chunk_size=512, progress=True), **common)
         wall = time.perf_counter() - t0
         res.to_csv(os.path.join(out, f"{name}.csv"))
         fig = maps.sweep_figure(res, "mse", title=f"MSE, {name.replace('_', ' ')} ({t_final:g} s)")

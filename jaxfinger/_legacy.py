@@ -44,7 +44,11 @@ def group(
         DeprecationWarning,
         stacklevel=4,
     )
-    return build(**(base or {}), **{names[k]: v for k, v in old.items()})
+    try:
+        return build(**(base or {}), **{names[k]: v for k, v in old.items()})
+    except (TypeError, ValueError) as err:  # name the old keywords too: the caller used them
+        renamed = ", ".join(f"{k} is {v}" for k, v in names.items() if k != v)
+        raise type(err)(f"{err} (old keywords: {renamed})" if renamed else str(err)) from None
 
 
 def refuse_rest(func: str, legacy: dict) -> None:
