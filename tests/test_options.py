@@ -112,7 +112,7 @@ def test_refine_old_keywords_warn_and_give_the_same_bits(tmp_path):
 
 
 def test_sweep_old_keywords_warn_and_give_the_same_rows(tmp_path):
-    common = dict(controllers="ndo_pid", config=jf.SimConfig(t_final=0.05), metrics=("mse",))
+    common = dict(controllers="ndo_pid", config=jf.SimConfig(t_final=0.04), metrics=("mse",))
     axes = ["gains.K=log:5:500:3"]
     new = jf.sweep(
         axes, sample=jf.Sample("random", n=3, seed=1),
