@@ -17,13 +17,14 @@ count, 1 to 14 at 1 ms); fix `config.substeps` to run the whole map as one progr
 "unstable" and `stable_substeps`) and not run, and the rest goes on. Only the swept fields are
 batched: the rest of the plant, scenario and gains is one value the chunk shares.
 
-Evaluation is chunked (`chunk_size` rollouts at a time, the last chunk padded so no chunk
-retraces) and spread over every device (`shard_evaluate`; every process's devices after
+Evaluation is chunked (chunks of equal size, at most `chunk_size` rollouts, the last one padded
+so no chunk retraces; one chunk is dispatched before the previous one is fetched) and spread
+over every device (`shard_evaluate`; every process's devices after
 `jax.distributed.initialize`). With `out`, each finished chunk is an atomic file
 `out/chunks/chunk_NNNNNN.npz`; `resume=True` reloads them after a kill and computes only the
-rest. `out/spec.json` holds a fingerprint of the sweep, so another sweep
-refuses to resume there. A diverged rollout is a row like any other: `diverged` True,
-`t_diverged` its time, every metric `inf`.
+rest. `out/spec.json` holds a fingerprint of the sweep, so another sweep refuses to resume
+there. A diverged rollout is a row like any other: `diverged` True, `t_diverged` its time, every
+metric `inf`.
 """
 
 from __future__ import annotations
@@ -284,7 +285,8 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
 def _run_plan(
     plan,
     loaded,
-    compute,
+    dispatch,
+    finish,
     save,
     values,
     diverged,
@@ -294,12 +296,14 @@ def _run_plan(
     bar,
     callback,
 ) -> None:
-    """Fill the result columns chunk by chunk (loaded from its file, or computed and saved)."""
-    for k, (ci, pi, rows, size) in enumerate(plan):
-        chunk = loaded.get(k)
-        if chunk is None:
-            chunk = compute(ci, pi, rows, size)
-            save(k, chunk)
+    """Fill the result columns chunk by chunk (loaded from its file, or computed and saved).
+
+    One chunk ahead: chunk `k + 1` is dispatched (JAX runs it asynchronously) before chunk `k`'s
+    result is fetched, saved and recorded, so the devices do not wait for the host in between.
+    """
+
+    def record(k, chunk) -> None:
+        ci, _, rows, _ = plan[k]
         idx = ci * n_points + rows
         for m in metrics:
             values[m][idx] = chunk[f"metric_{m}"]
@@ -311,6 +315,22 @@ def _run_plan(
             bar.update(k + 1, best, float(finite.mean()) if finite.size else float("nan"))
         if callback is not None:
             callback(k + 1, len(plan))
+
+    pending = None  # (k, the dispatched, not yet fetched result of chunk k)
+    for k, (ci, pi, rows, size) in enumerate(plan):
+        chunk = loaded.get(k)
+        started = None if chunk is not None else (k, dispatch(ci, pi, rows, size))
+        if pending is not None:
+            done = finish(pending[1], len(plan[pending[0]][2]))
+            save(pending[0], done)
+            record(pending[0], done)
+        pending = started
+        if chunk is not None:
+            record(k, chunk)
+    if pending is not None:
+        done = finish(pending[1], len(plan[pending[0]][2]))
+        save(pending[0], done)
+        record(pending[0], done)
 
 
 #: The previous version's keywords of `Sample` and `SweepRun` (deprecated): `{old: field}`.
@@ -417,7 +437,9 @@ def sweep(
     for ci, _ in enumerate(ctrls):
         for pi, _ in enumerate(programs):
             rows = np.flatnonzero(row_program == pi)
-            size = min(chunk_size, len(rows))
+            # Chunks of equal size (the fewest of at most `chunk_size` rows): padding the last
+            # one to `chunk_size` would compute up to a chunk of repeated rows.
+            size = -(-len(rows) // -(-len(rows) // chunk_size))
             plan += [(ci, pi, rows[i : i + size], size) for i in range(0, len(rows), size)]
     spec = {
         "axes": [dataclasses.asdict(a) for a in axes],
@@ -468,7 +490,8 @@ def sweep(
     paths = tuple(swept)
     base_plant, base_scen = _cast(plant, dtype), _cast(scenario, dtype)
 
-    def compute(ci, pi, rows, size) -> dict:
+    def dispatch(ci, pi, rows, size):
+        """Start chunk `(ci, pi, rows)` on the devices; its result, not yet on the host."""
         padded = np.concatenate([rows, np.repeat(rows[-1:], size - len(rows))])
         ctrl = ctrls[ci]
         # No data axis (only static ones): one dummy column gives the chunk its rows.
@@ -477,9 +500,11 @@ def sweep(
         )
         evaluate = _evaluator(ctrl, programs[pi], window, metrics, weights, n_joints, paths)
         gains0 = _cast(base_gains[ctrl.name], dtype)
-        out = evaluate(columns, gains0, base_plant, base_scen)
+        return evaluate(columns, gains0, base_plant, base_scen)
+
+    def finish(out, m: int) -> dict:
+        """The first `m` rows of a dispatched chunk's result, on the host."""
         vals, div, td = jax.tree.map(distributed.to_host, out)  # every process
-        m = len(rows)
         chunk = {f"metric_{name}": np.asarray(v[:m], float) for name, v in vals.items()}
         chunk.update(diverged=np.asarray(div[:m]), t_diverged=np.asarray(td[:m], float))
         return chunk
@@ -505,8 +530,8 @@ def sweep(
 
     loaded = {k: stored(k) for k in range(len(plan))} if resume else {}
     try:
-        _run_plan(plan, loaded, compute, save, values, diverged, t_div, metrics, n_points, bar,
-                  callback)  # fmt: skip
+        _run_plan(plan, loaded, dispatch, finish, save, values, diverged, t_div, metrics,
+                  n_points, bar, callback)  # fmt: skip
     finally:
         if bar is not None:
             bar.close()
