@@ -54,7 +54,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--t-final", type=float, default=6.0, help="horizon, s (default 6)")
     p.add_argument("--dt", type=float, default=1e-3, help="control period, s (default 1e-3)")
-    p.add_argument("--chunk-size", type=int, default=1024, help="rollouts per chunk (1024)")
+    p.add_argument("--chunk-size", type=int, default=8192, help="rollouts per chunk (8192)")
     p.add_argument("--out", default=None, help="output folder (required)")
     p.add_argument("--resume", action="store_true", help="continue the sweep in --out")
     p.add_argument(

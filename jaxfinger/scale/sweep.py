@@ -120,8 +120,11 @@ def _check_axes(axes, ctrls, plant, scenario, config) -> None:
                             f"{list(ctrl.default_gains._fields)})"
                         )
                     bound = ctrl.bounds.get(axis.field)
-                    for v in axis.values:
-                        if bound is not None and not bound.contains(np.asarray(v)):
+                    values = np.asarray(axis.values, dtype=float)
+                    if bound is None or bound.contains(values):  # all at once: fast
+                        continue
+                    for v in axis.values:  # the first value outside, for the message
+                        if not bound.contains(np.asarray(v)):
                             raise ValueError(
                                 f"{v:g} is outside the allowed range {bound.describe()} of "
                                 f"{ctrl.name} gain {axis.field}"

@@ -34,7 +34,7 @@ class SweepRun:
 
     out: str | os.PathLike | None = None
     resume: bool = False
-    chunk_size: int = 1024
+    chunk_size: int = 8192
     progress: bool | None = None
     callback: Callable[[int, int], None] | None = None
 
