@@ -65,12 +65,15 @@ def _child(kind: str, folder: str, n: int) -> None:
 
 
 def _run_child(kind: str, folder: str, n: int) -> dict:
+    # No persistent compilation cache: the compile time measured is a cold one.
+    env = {**os.environ, "JAXFINGER_NO_CACHE": "1"}
     out = subprocess.run(
         [sys.executable, __file__, "--child", kind, folder, str(n)],
         capture_output=True,
         text=True,
         check=True,
         cwd=ROOT,
+        env=env,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -115,7 +118,7 @@ def bench_map() -> dict:
     def run_bare(i):
         return bare(gains(i), plant, scen_k)
 
-    def run_sweep(i, chunk_size=4096):
+    def run_sweep(i, chunk_size=jf.SweepRun().chunk_size):  # the default: 8192
         res = jf.sweep({"gains.K": k_values * (1 + 1e-3 * i)}, ctrl, scenario=scen,
                        config=config, metrics=("mse",),
                        run=jf.SweepRun(chunk_size=chunk_size, progress=False))  # fmt: skip
@@ -158,6 +161,7 @@ def bench_map() -> dict:
         "sweep_s": round(best["sweep"], 3),
         "sweep_over_bare": round(best["sweep"] / best["bare"], 3),
         "sweep_chunk_1024_over_bare": round(best["sweep_chunk_1024"] / best["bare"], 3),
+        "sweep_chunk_size": jf.SweepRun().chunk_size,
         "goal_sweep_over_bare": 1.2,
         "map_100x100_K_x_noise_first_call_s": round(first_s, 3),
         "map_100x100_K_x_noise_after_compilation_s": round(best["map_K_x_noise"], 3),
@@ -245,7 +249,7 @@ def main(argv=None) -> int:
         **comp,
         "goal_s": 15.0,
         "met": comp["wall_s"] < 15.0,
-        "note": "fresh process, "
+        "note": "fresh process, no compilation cache (JAXFINGER_NO_CACHE=1), "
         "config.dt=0.001,0.002,0.005 x config.substeps=2,3,4, t_final 6 s, wall of the sweep",
     }
     print(json.dumps(record["compile_two_static_axes"]), flush=True)
