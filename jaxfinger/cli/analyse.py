@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from .common import CLIError
+from .common import CLIError, add_plant_file_option, plant_of
 from .gains import load_gains
 
 __all__ = ["add_parser", "run"]
@@ -34,6 +34,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--plant", default="finger", help="joint plant preset (default: finger)")
+    add_plant_file_option(p)
     p.add_argument("--controller", default="ndo_pid", help="controller (default: ndo_pid)")
     p.add_argument("--gains", default=None, help="gain overrides: JSON object or a JSON file")
     p.add_argument("--phi", type=float, default=None, help="boundary layer of a sign term")
@@ -60,8 +61,8 @@ def run(args) -> int:
     if not np.isfinite(args.at):
         raise CLIError(f"--at must be a finite angle in rad, got {args.at}")
     with jax.enable_x64(True):
+        plant, plant_name = plant_of(args)
         try:
-            plant = plants.get(args.plant)
             ctrl = controllers.get(args.controller)
         except ValueError as err:
             raise CLIError(err) from None
@@ -75,7 +76,7 @@ def run(args) -> int:
             res = margins.analyse(plant, ctrl, gains, at=args.at)
         except (ValueError, NotImplementedError) as err:
             raise CLIError(err) from None
-    print(f"{ctrl.name} on {args.plant} at q = {args.at:g} rad (dt = {res.dt:g} s, float64)")
+    print(f"{ctrl.name} on {plant_name} at q = {args.at:g} rad (dt = {res.dt:g} s, float64)")
     print(f"  max |z| = {res.spectral_radius:.6f} ({'stable' if res.stable else 'not stable'})")
     for i in range(len(res.gain_margin)):
         gm, low = res.gain_margin[i], res.gain_margin_lower[i]
@@ -93,7 +94,7 @@ def run(args) -> int:
         }
         result["poles_real"], result["poles_imag"] = res.poles.real, res.poles.imag
         record = provenance.collect(
-            {"plant": args.plant, "controller": ctrl.name, "gains": gains._asdict(), "at": args.at},
+            {"plant": plant_name, "controller": ctrl.name, "gains": gains._asdict(), "at": args.at},
             result=result,
         )
         try:

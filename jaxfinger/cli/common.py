@@ -70,6 +70,36 @@ def require_positive(value: float, option: str, unit: str = "") -> None:
         raise CLIError(f"{option} must be a finite number > 0{unit}, got {value}")
 
 
+def add_plant_file_option(parser: argparse.ArgumentParser) -> None:
+    """Add `--plant-file FILE`: a plant written by `jf.plants.save` (or `identify`'s
+    `plant.json`) used instead of the `--plant` preset."""
+    parser.add_argument(
+        "--plant-file",
+        default=None,
+        metavar="FILE",
+        help="a plant file (jf.plants.save, or the plant.json `jaxfinger identify` writes) "
+        "instead of --plant",
+    )
+
+
+def plant_of(args: Any):
+    """`(plant, name)` of `--plant-file` (the file's name) or else the `--plant` preset.
+
+    Raises:
+      CLIError: an unknown preset, or a file that is missing or not a plant (one line).
+    """
+    from ..dynamics import models, plant_files
+
+    path = getattr(args, "plant_file", None)
+    try:
+        if path:
+            return plant_files.load(path), os.path.basename(path)
+        return models.get(args.plant), args.plant
+    except (ValueError, OSError) as err:
+        option = "--plant-file" if path else "--plant"
+        raise CLIError(f"{option}: {' '.join(str(err).split())}") from None
+
+
 def add_common_options(parser: argparse.ArgumentParser) -> None:
     """Add the options every subcommand takes (`--x64`)."""
     parser.add_argument(

@@ -11,7 +11,7 @@ import os
 import time
 from collections.abc import Sequence
 
-from .common import CLIError, require_positive
+from .common import CLIError, add_plant_file_option, plant_of, require_positive
 from .gains import load_gains
 
 __all__ = ["add_parser", "run"]
@@ -32,6 +32,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--list", action="store_true", help="print the valid names and exit")
     p.add_argument("--plant", default="finger", help="plant preset (default: finger)")
+    add_plant_file_option(p)
     p.add_argument("--controller", default="ndo_nftsm", help="controller (default: ndo_nftsm)")
     p.add_argument(
         "--option",
@@ -153,13 +154,13 @@ def run(args) -> int:
     _check_outputs(args)
     from .. import controllers
     from ..controllers.base import gains_to_dict
-    from ..dynamics import plants
+    from ..dynamics import models, plants
     from ..io import files, provenance
     from ..sim import metrics, rollout
     from ..sim.config import SimConfig
 
     try:
-        plant = plants.get(args.plant)
+        plant, plant_name = plant_of(args)
         options = _parse_options(args.option)
         ctrl = controllers.get(args.controller, **options)
         scen = _build_scenario(args.scenario, args.seed)
@@ -169,7 +170,7 @@ def run(args) -> int:
         cfg = SimConfig(
             t_final=args.t_final, dt=args.dt, substeps=args.substeps, integrator=args.integrator
         )
-        if args.plant in plants.TENDON_PRESETS:  # a tendons.TendonPlant
+        if models.is_tendon(plant):  # a tendons.TendonPlant
             from ..dynamics import tendons
 
             cfg = tendons.resolve_config(cfg, plant)
@@ -182,7 +183,7 @@ def run(args) -> int:
         raise CLIError(err) from None
 
     model = "rigid" if cfg.rigid else "flexible"
-    if args.plant in plants.TENDON_PRESETS:
+    if models.is_tendon(plant):
         model = "tendon"
     t0 = time.perf_counter()
     try:
@@ -197,7 +198,7 @@ def run(args) -> int:
     dtype = str(jnp.result_type(plant.jbar))
     record = provenance.collect(
         {
-            "plant_name": args.plant,
+            "plant_name": plant_name,
             "plant": plant,
             "controller": args.controller,
             "controller_options": options,
@@ -234,7 +235,7 @@ def run(args) -> int:
 
         fig = plotting.trajectory_figure(
             traj,
-            title=f"{ctrl.name} on {args.plant}, scenario {args.scenario} (seed {args.seed})",
+            title=f"{ctrl.name} on {plant_name}, scenario {args.scenario} (seed {args.seed})",
             label=ctrl.name,
         )
         plotting.save_figure(fig, plot)

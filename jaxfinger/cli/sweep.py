@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from .common import CLIError, require_positive
+from .common import CLIError, add_plant_file_option, plant_of, require_positive
 
 __all__ = ["add_parser", "run"]
 
@@ -36,6 +36,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="controller (repeatable; default ndo_nftsm)",
     )
     p.add_argument("--plant", default="finger", help="plant preset (default: finger)")
+    add_plant_file_option(p)
     p.add_argument("--scenario", default="nominal", help="scenario preset (default: nominal)")
     p.add_argument(
         "--axis",
@@ -90,7 +91,6 @@ def run(args) -> int:
         raise CLIError(f"--seed must be >= 0, got {args.seed}")
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise CLIError(f"--out {args.out} exists and is not a directory")
-    from ..dynamics import plants
     from ..scale.axes import as_axes
     from ..scale.sweep import Sample, SweepRun, sweep
     from ..sim import scenarios
@@ -98,7 +98,7 @@ def run(args) -> int:
 
     try:
         axes = as_axes(args.axis)
-        plant = plants.get(args.plant)
+        plant, plant_name = plant_of(args)
         scenario = scenarios.get(args.scenario)
         config = SimConfig(t_final=args.t_final, dt=args.dt)
         kwargs = dict(
@@ -129,7 +129,7 @@ def run(args) -> int:
             result,
             metric,
             os.path.join(out, "sweep.png"),
-            title=f"{metric} on {args.plant}, scenario {args.scenario}",
+            title=f"{metric} on {plant_name}, scenario {args.scenario}",
         )
         print(f"wrote {path}")
     status = result["status"]

@@ -41,7 +41,7 @@ import warnings
 
 import numpy as np
 
-from .common import PROG, CLIError
+from .common import PROG, CLIError, plant_of
 from .tune_options import add_parser as _add_options
 from .tune_options import floats, validate
 
@@ -119,7 +119,6 @@ def _parts(args):
     """`(problem, stages, seeds, scenario description)` of the arguments (validated here, before
     any file is touched)."""
     from .. import controllers
-    from ..dynamics import plants
     from ..optim import pso, refine, tuning
     from ..optim.aggregates import as_aggregate
     from ..optim.problem import Problem
@@ -128,7 +127,7 @@ def _parts(args):
     from ..sim import scenarios
     from ..sim.config import SimConfig
 
-    plant = plants.get(args.plant)
+    plant, _ = plant_of(args)
     if args.robust:
         kinds = tuple(k.strip() for k in args.disturbances.split(",") if k.strip())
         inertia = floats(args.inertia, "inertia")
@@ -150,7 +149,7 @@ def _parts(args):
         train = args.noise_seeds
     ctrl = controllers.get(args.controller)
     problem = Problem(
-        args.plant,
+        args.plant if not args.plant_file else plant,  # a preset by its name (provenance)
         ctrl,
         scenario,
         config=SimConfig(t_final=args.t_final, dt=args.dt),

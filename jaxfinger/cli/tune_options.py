@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from .common import CLIError, require_positive
+from .common import CLIError, add_plant_file_option, plant_of, require_positive
 
 __all__ = ["add_parser", "floats", "validate"]
 
@@ -39,6 +39,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default="finger",
         help="plant preset (default: finger; tendon-level: finger_tendon, finger3_tendon)",
     )
+    add_plant_file_option(p)
     p.add_argument(
         "--scenario",
         default=None,
@@ -218,8 +219,9 @@ def validate(args) -> None:
     if args.controller not in controllers.NAMES:
         raise CLIError(f"unknown controller {args.controller!r}; valid: {list(controllers.NAMES)}")
     valid_plants = sorted(plants.PRESETS) + list(plants.TENDON_PRESETS)
-    if args.plant not in valid_plants:
+    if not args.plant_file and args.plant not in valid_plants:
         raise CLIError(f"unknown plant {args.plant!r}; valid: {valid_plants}")
+    plant, plant_name = plant_of(args)  # a bad --plant-file: one line, before any file
     if args.robust and args.scenario is not None:
         raise CLIError("--scenario and --robust are mutually exclusive")
     if args.scenario is not None and args.scenario not in scenarios.PRESETS:
@@ -292,9 +294,9 @@ def validate(args) -> None:
             raise CLIError(f"--phi: controller {args.controller} has no gain phi")
         if not (math.isfinite(args.phi) and args.phi >= 0):
             raise CLIError(f"--phi must be a finite number >= 0, got {args.phi}")
-    if args.per_joint and plants.n_joints(plants.get(args.plant)) < 2:
+    if args.per_joint and plants.n_joints(plant) < 2:
         raise CLIError(
-            f"--per-joint needs a plant with >= 2 joints; {args.plant} has 1 (its gains are "
+            f"--per-joint needs a plant with >= 2 joints; {plant_name} has 1 (its gains are "
             "already per joint): use --plant finger3"
         )
     if args.smooth_phi is not None:
