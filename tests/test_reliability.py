@@ -837,7 +837,7 @@ def test_the_readme_has_the_four_everyday_blocks():
         blocks = _python_blocks(fh.read())
     assert len(blocks) == 4
     for block, needle in zip(
-        blocks, ("jf.simulate(", "jax.vmap(", "jf.tune(", "jf.sweep("), strict=True
+        blocks, ("jf.simulate(", "jf.evaluate(", "jf.tune(", "jf.sweep("), strict=True
     ):
         assert needle in block and "import jaxfinger as jf" in block, needle
 
