@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 import jaxfinger as jf
 
 
@@ -32,6 +34,7 @@ def test_submodules_export_only_public_names():
 # --- issue 25: names accepted everywhere, wrong types named ------------------------------------
 
 
+@pytest.mark.slow
 def test_simulate_and_make_cost_accept_registry_names_as_tune_and_sweep_do():
     import numpy as np
 
@@ -66,6 +69,7 @@ def test_swapped_arguments_and_bad_gains_are_type_errors_naming_what_was_expecte
             jf.simulate(plant, ctrl, ctrl.default_gains._replace(k1=value), t_final=0.05)
 
 
+@pytest.mark.slow
 def test_out_of_range_gains_under_tracing_cost_inf_with_finite_gradients():
     """A check cannot raise under vmap: the cost is inf (as for NaN gains), so PSO and sweeps
     see the point as invalid; the gradient stays finite (double where). (That valid gains give

@@ -271,6 +271,7 @@ def test_resume_without_a_checkpoint_file_starts_fresh(tmp_path):
     assert_results_equal(fresh, pso.minimize(sphere, LOWER, UPPER, key=key, n_iterations=N_ITER))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "change, match",
     [

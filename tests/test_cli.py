@@ -543,6 +543,7 @@ def test_a_binary_gains_file_is_named_as_damaged(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_cli_sweep_names_a_damaged_spec(tmp_path, capsys):
     out = tmp_path / "s"
     argv = ["sweep", "--quiet", "--t-final", "0.05", "--axis", "gains.K=1,2", "--out", str(out)]

@@ -28,6 +28,7 @@ def run_csv(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_identify_writes_its_files_and_a_plant_that_loads(run_csv, tmp_path, capsys):
     out = tmp_path / "ident"
     argv = ["identify", "--data", str(run_csv), "--free", "tendon_stiffness,tendon_damping"]

@@ -34,6 +34,7 @@ def test_a_refused_tune_touches_nothing(tmp_path, capsys, extra, message):
     assert not out.exists()  # no manifest.json, no folder
 
 
+@pytest.mark.slow
 def test_a_refused_tune_does_not_block_the_corrected_command(tmp_path, capsys):
     out = str(tmp_path / "out")
     assert cli.main(["tune", "--controller", "ndo_pid", *SMALL, "--dt", "0.003", "--out", out]) == 2
@@ -59,6 +60,7 @@ def test_a_refused_tune_does_not_block_the_corrected_command(tmp_path, capsys):
     assert manifest["status"] == "complete"
 
 
+@pytest.mark.slow
 def test_finalists_0_does_not_report_a_float64_cost_it_never_computed(tmp_path, capsys):
     # Under float64 (the test session) the cost alone in float64 is the cost itself; under
     # float32 with --finalists 0 it is not evaluated: never "diverged".
@@ -83,6 +85,7 @@ def test_finalists_0_does_not_report_a_float64_cost_it_never_computed(tmp_path, 
     assert "(Table 1) -> " in out
 
 
+@pytest.mark.slow
 def test_a_control_period_of_0_1_ms_is_accepted(tmp_path, capsys):
     # 0.1 s of noise hold is 1000 whole periods of 1e-4 s, though 0.1 is not exact in float32.
     rc = cli.main(

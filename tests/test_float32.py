@@ -42,6 +42,7 @@ def reference64():
     return traj
 
 
+@pytest.mark.slow
 def test_simulate_in_float32_is_float32_and_follows_the_float64_trajectory(reference64, float32):
     traj = _simulate()
     for name, value in traj._asdict().items():

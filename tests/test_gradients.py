@@ -13,6 +13,7 @@ def quadratic(p, a):
     return jnp.sum(a * p["x"] ** 2) + jnp.sin(p["y"]) * p["x"][0]
 
 
+@pytest.mark.slow
 def test_forward_mode_equals_the_analytic_gradient_of_a_pytree_function():
     p = {"x": jnp.array([1.0, -2.0]), "y": jnp.asarray(0.3)}
     a = jnp.array([3.0, 0.5])
@@ -29,6 +30,7 @@ def test_forward_mode_equals_the_analytic_gradient_of_a_pytree_function():
     assert values.shape == (4,) and grads["x"].shape == (4, 2) and grads["y"].shape == (4,)
 
 
+@pytest.mark.slow
 def test_auto_takes_forward_mode_for_few_parameters_and_reverse_mode_for_many():
     def f(x):
         return jnp.sum(jnp.sin(x) ** 2)

@@ -83,6 +83,7 @@ def test_the_95_percent_intervals_cover_the_truth_over_noise_seeds(experiment):
     assert covered >= 0.8 * total, (covered, total)
 
 
+@pytest.mark.slow
 def test_several_recordings_with_motor_angles_and_a_torque_offset(experiment):
     plant, true, t, tau, *_ = experiment
     # The second experiment: the same torque reversed about its mean, from another angle.
@@ -111,6 +112,7 @@ def test_several_recordings_with_motor_angles_and_a_torque_offset(experiment):
         assert np.all(np.abs(ident.values[name] - truth) < 3 * ident.std[name]), name
 
 
+@pytest.mark.slow
 def test_the_jacobian_equals_central_finite_differences(experiment):
     plant = experiment[0]
     rec = _noisy(experiment, 1).segment(0, 120)
@@ -131,6 +133,7 @@ def test_the_jacobian_equals_central_finite_differences(experiment):
         np.testing.assert_allclose(J[:, i], fd, rtol=1e-5, atol=1e-9 * np.max(np.abs(fd)) + 1e-12)
 
 
+@pytest.mark.slow
 def test_a_parameter_with_no_effect_on_the_angles_is_named_in_a_warning(experiment):
     plant = experiment[0]
     with pytest.warns(RuntimeWarning, match=r"not identifiable.*jbar"):
@@ -140,6 +143,7 @@ def test_a_parameter_with_no_effect_on_the_angles_is_named_in_a_warning(experime
     assert "jbar" in ident.not_identifiable
 
 
+@pytest.mark.slow
 def test_an_identifiable_fit_gives_no_warning(experiment):
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
@@ -154,6 +158,7 @@ def test_bounds_are_respected(experiment):
     assert ident.values["tendon_stiffness"][0] <= 6.0 + 1e-9
 
 
+@pytest.mark.slow
 def test_held_out_recordings_are_fitted_with_the_identified_plant(experiment):
     plant = experiment[0]
     train, held = _noisy(experiment, 5), _noisy(experiment, 6).segment(100, 400)
@@ -242,6 +247,7 @@ def test_unknown_or_bad_free_parameters_are_refused(experiment):
         jf.identify(experiment[0], rec, free=("tendon_damping",), start={"tendon_damping": 0.0})
 
 
+@pytest.mark.slow
 def test_the_open_loop_matches_the_tendon_plants_own_open_loop():
     tp = jf.plants.get("finger_tendon")
     m = jf.tendons.n_tendons(tp)
@@ -259,6 +265,7 @@ def test_the_open_loop_matches_the_tendon_plants_own_open_loop():
     ]
 
 
+@pytest.mark.slow
 def test_finite_difference_jacobians_reach_the_same_fit(experiment):
     plant, rec = experiment[0], _noisy(experiment, 10).segment(0, 200)
     auto = jf.identify(plant, rec, free=("tendon_stiffness", "link_damping"))
@@ -271,6 +278,7 @@ def test_finite_difference_jacobians_reach_the_same_fit(experiment):
         jf.identify(plant, rec, free=("tendon_stiffness",), jacobian="central")
 
 
+@pytest.mark.slow
 def test_a_tendon_plant_is_identified_too():
     tp = jf.plants.get("finger_tendon")
     m = jf.tendons.n_tendons(tp)

@@ -49,6 +49,7 @@ def _open_step(plant, cfg):
     return jax.jit(f)
 
 
+@pytest.mark.slow
 def test_open_loop_jacobians_equal_central_differences(plant):
     m = jf.linearize(plant, at=Q)
     cfg = lin.resolve_config(plant)
@@ -64,6 +65,7 @@ def test_open_loop_jacobians_equal_central_differences(plant):
     assert m.states == ("plant.q[0]", "plant.qd[0]", "plant.theta[0]", "plant.thetad[0]")
 
 
+@pytest.mark.slow
 def test_closed_loop_is_the_interconnection_and_equals_central_differences(plant, erl_loop):
     p, k, _ = erl_loop
     cl = jf.linearize(plant, "ndo_erlsmc", at=Q)  # the closed loop's own step map
@@ -141,6 +143,7 @@ def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop, tuned)
         assert abs(z[i]) < 1 and modal[-1] < 0.2 * modal[0]  # it decays, and visibly
 
 
+@pytest.mark.slow
 def test_refuses_switching_laws_and_tendon_plants(plant):
     with pytest.raises(ValueError, match="unbounded slope"):
         jf.linearize(plant, "ndo_nftsm", at=Q)
@@ -158,6 +161,7 @@ def test_to_control_without_python_control_says_what_to_install(plant, monkeypat
         m.to_control()
 
 
+@pytest.mark.slow
 def test_margins_and_poles_are_consistent_and_plot(plant, tmp_path):
     res = margins.analyse(plant, "ndo_erlsmc", at=Q, n_freq=4000)
     from jaxfinger import plotting
@@ -173,6 +177,7 @@ def test_margins_and_poles_are_consistent_and_plot(plant, tmp_path):
     assert np.all((res.damping[osc] > 0) & (res.damping[osc] < 1))
 
 
+@pytest.mark.slow
 def test_python_control_linearize_and_margin_agree(plant, erl_loop):
     control = pytest.importorskip("control")
     p, k, cl = erl_loop
@@ -212,6 +217,7 @@ def test_the_control_page_table_is_the_benchmark_json():
     assert bench.table(runs) in page
 
 
+@pytest.mark.slow
 def test_analyse_cli_reports_margins_and_refuses_switching_laws_in_one_line(tmp_path, capsys):
     from jaxfinger.cli import main
 

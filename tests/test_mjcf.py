@@ -61,6 +61,7 @@ def _mujoco(plant, q0, u, theta0):
     return np.asarray(qs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, q0", [("finger", [0.3]), ("finger3", [0.3, 0.4, 0.2])])
 def test_exported_joint_plant_matches_mujoco(name, q0):
     pytest.importorskip("mujoco")
@@ -87,6 +88,7 @@ def _cli(*args):
     )
 
 
+@pytest.mark.slow
 def test_export_cli_writes_mjcf_and_rejects_bad_input_in_one_line(tmp_path):
     out = tmp_path / "f.xml"
     ok = _cli("export", "--plant", "finger", "--mjcf", str(out))

@@ -11,8 +11,6 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
@@ -25,6 +23,10 @@ def test_there_are_notebooks():
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
 def test_notebook_runs(path, monkeypatch):
+    # Imported here, not at module level: nbformat's import (jsonschema, its format grammars)
+    # costs seconds, which collecting the fast subset (where these tests are deselected) paid.
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
     monkeypatch.setenv("JAXFINGER_QUICK", "1")
     # The kernel inherits this process's environment; keep it on the CPU, quiet and float32
     # unless the notebook asks otherwise.

@@ -79,6 +79,7 @@ def test_tendon_cost_gradient_matches_finite_differences(tp):
         np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_simulate_batch_equals_single_rollouts(tp):
     scens = [SCEN._replace(key=jax.random.PRNGKey(k)) for k in (0, 1)]
     cfg = jf.SimConfig(t_final=0.2)
@@ -121,6 +122,7 @@ def test_sweep_over_link_and_tendon_fields(tp):
         jf.sweep(["plant.nonsense=lin:1:2:2"], "ndo_pid", plant=tp)
 
 
+@pytest.mark.slow
 def test_tendon_table_counts_stops_and_slack(tp):
     """The paper's 1 rad initial error starts the finger 0.74 rad past its extension stop
     (q_min = -0.26 rad): the report must show the stop entry at t = 0; the sine-disturbance
@@ -161,6 +163,7 @@ def test_cli_tune_accepts_a_tendon_preset(tmp_path, capsys):
     assert "unknown plant 'finger_nope'; valid:" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_tension_figure_draws_every_controller(tp, tmp_path):
     from jaxfinger import plotting
 

@@ -204,6 +204,7 @@ def test_coriolis_vector_is_the_christoffel_matrix_times_velocity(chain):
     np.testing.assert_allclose(t["cqd"], t["lagrange_cqd"], rtol=1e-10, atol=1e-16)
 
 
+@pytest.mark.slow
 def test_inertia_matrix_matches_the_com_jacobian_form():
     """The entry-by-entry `J(q)` equals `sum_i m_i Jv_i^T Jv_i + I_i Jw_i^T Jw_i` with `Jv_i`
     the autodiff Jacobian of the COM positions."""

@@ -18,6 +18,7 @@ def _trajectory(n_joints: int, n_steps: int = 50) -> Trajectory:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_joints", [1, 3])
 def test_trajectory_figures_render(n_joints, tmp_path):
     """`q_r` of joint 1 of 3 is `q_{r,1}` (`q_r_1` was a mathtext error at save time)."""

@@ -100,6 +100,7 @@ def test_ask_tell_loop_equals_minimize():
 # -- determinism --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_same_key_gives_bitwise_identical_runs_and_different_keys_differ():
     kwargs = dict(n_particles=20, n_iterations=60)
     lo, hi = -5.0 * jnp.ones(3), 5.0 * jnp.ones(3)
@@ -471,6 +472,7 @@ def _shifted_bowl(x, o):
     return bowl(x - o)
 
 
+@pytest.mark.slow
 def test_default_params_converge_on_2d_rastrigin():
     """16 swarms; budget from 400 seeds (6 % of seeds end in a local minimum, f ~ 1, with the
     default params, 14 % with PAPER_PARAMS; median f = 4e-7)."""
@@ -489,6 +491,7 @@ def test_default_params_converge_on_2d_rastrigin():
     )
 
 
+@pytest.mark.slow
 def test_default_params_beat_the_papers_on_30d_sphere_at_equal_budget():
     # The measured reason for the default (benchmarks/pso_functions.py): in 30-D the paper's
     # small c1 = 0.8, c2 = 0.5 stall. Every default swarm ends below every paper swarm.

@@ -250,6 +250,7 @@ def test_bad_inputs_raise_value_errors_naming_the_parameter():
 # --- L-BFGS with a line search ------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("param", ["logit", "box"])
 def test_lbfgs_converges_to_the_minimum_of_a_log_space_quadratic(param):
     """toy_cost is a quadratic in log10 gains with its minimum inside the box: L-BFGS finds it
@@ -264,6 +265,7 @@ def test_lbfgs_converges_to_the_minimum_of_a_log_space_quadratic(param):
     assert res.true_cost_after < 1e-12 * res.true_cost_before
 
 
+@pytest.mark.slow
 def test_lbfgs_box_projection_stops_on_the_face_the_minimum_lies_beyond():
     """Minimum of k1 a decade beyond the box's upper face: projected L-BFGS ends on the face,
     the other gains at their interior optimum."""
@@ -280,6 +282,7 @@ def test_lbfgs_box_projection_stops_on_the_face_the_minimum_lies_beyond():
     assert float(res.gains.K) == pytest.approx(TOY_OPT["K"], rel=1e-4)
 
 
+@pytest.mark.slow
 def test_lbfgs_line_search_differentiates_in_forward_mode():
     """The line search's `jax.value_and_grad` of the loss runs the custom VJP (forward-mode
     values), which equals reverse mode."""
@@ -312,6 +315,7 @@ def test_lbfgs_never_returns_worse_than_its_start_on_a_rollout(plant, scen):
     np.testing.assert_allclose(res.true_cost_after, float(cost(res.gains)), rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_lbfgs_resume_after_interrupt_equals_uninterrupted(tmp_path):
     gains0 = NFTSM.gains(beta=0.5, k1=2.0, K=400.0)
     kw = dict(optimizer="lbfgs", n_steps=8, parametrization="box")

@@ -55,12 +55,14 @@ def test_import_applies_the_defaults_with_one_host_device_per_core():
     assert f"--xla_force_host_platform_device_count={CORES}" in out["xla_flags"]
 
 
+@pytest.mark.slow
 def test_opt_out_leaves_xla_alone():
     out = run_python(STATUS.format(before="pass"), JAXFINGER_XLA_DEFAULTS="0")
     assert out["applied"] is False and "JAXFINGER_XLA_DEFAULTS" in out["reason"]
     assert out["xla_flags"] == "" and out["devices"] == 1
 
 
+@pytest.mark.slow
 def test_the_users_own_flags_win_and_the_device_count_can_be_set():
     mine = "--xla_force_host_platform_device_count=3"
     out = run_python(STATUS.format(before="pass"), XLA_FLAGS=mine)
@@ -72,6 +74,7 @@ def test_the_users_own_flags_win_and_the_device_count_can_be_set():
     assert launched["devices"] == 1
 
 
+@pytest.mark.slow
 def test_a_child_process_recomputes_the_defaults_its_parent_added():
     out = run_python(
         """
@@ -87,6 +90,7 @@ def test_a_child_process_recomputes_the_defaults_its_parent_added():
     assert out == {"parent": CORES, "child": 3}
 
 
+@pytest.mark.slow
 def test_jax_started_first_gives_a_clear_warning_and_changes_nothing():
     out = run_python(STATUS.format(before="import jax; jax.numpy.zeros(1)"))
     assert out["applied"] is False and out["devices"] == 1

@@ -25,6 +25,7 @@ def central_difference(fn, t, h=2e-6):
 # --- references ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_sine_reference_value_and_derivatives():
     ref = S.sine(amplitude=0.7, frequency=2.5, offset=0.3, phase=0.4)
     t = np.linspace(0.0, 4.0, 41)
@@ -50,6 +51,7 @@ def test_step_reference_jumps_and_its_step_free_part_is_smooth():
     np.testing.assert_allclose(at - before, 0.5, rtol=1e-7)
 
 
+@pytest.mark.slow
 def test_minimum_jerk_grasp_is_c2_with_the_right_end_points():
     amp, start, duration, offset = 1.2, 0.5, 0.8, 0.1
     ref = S.grasp(amplitude=amp, start=start, duration=duration, offset=offset)

@@ -26,6 +26,7 @@ def _estimates(f, sigma, n_keys=64, n_pairs=64):
     return np.asarray(jax.vmap(one)(keys))  # (n_keys, dim): independent estimates
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sigma", [0.05, jnp.asarray([0.01, 0.1, 0.3])])
 def test_smoothed_gradient_of_a_quadratic_is_unbiased(sigma):
     """E[estimate] = grad f exactly for a quadratic; tolerance: 4 standard errors of the mean of
@@ -69,6 +70,7 @@ def toy_cost(gains):
     return sum((jnp.log10(getattr(gains, n)) - np.log10(v)) ** 2 for n, v in TOY_OPT.items())
 
 
+@pytest.mark.slow
 def test_smoothed_refinement_descends_and_reports_its_gradient():
     gains0 = NFTSM.default_gains
     res = refine.refine(
@@ -78,11 +80,13 @@ def test_smoothed_refinement_descends_and_reports_its_gradient():
     assert res.true_cost_after < 0.5 * res.true_cost_before
 
 
+@pytest.mark.slow
 def test_auto_gradient_picks_autodiff_on_a_smooth_cost():
     res = refine.refine(toy_cost, NFTSM.default_gains, SPACE, gradient="auto", n_steps=3)
     assert res.gradient == "autodiff" and res.gradient_cosine > 0.9, res.gradient_reason
 
 
+@pytest.mark.slow
 def test_projected_steps_leave_a_face_that_the_logit_freezes():
     """Start on the upper face K = 500 with the optimum inside at K = 120."""
     gains0 = NFTSM.default_gains._replace(beta=0.05, k1=7.0, K=500.0)

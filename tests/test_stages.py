@@ -104,6 +104,7 @@ def test_problem_accepts_names_and_normalises_them(problem):
 # --- the one driver: the same result as the keyword form, a user's own stage -------------------
 
 
+@pytest.mark.slow
 def test_the_parts_give_the_same_result_as_the_deprecated_keyword_form(problem):
     stages = (jf.PSO(6, 3), jf.Refine(n_steps=2, when="always"))  # the keyword form's refine
     seeds = jf.Seeds(train=2, holdout=2)
@@ -153,6 +154,7 @@ def _context(problem, finalists):
     )
 
 
+@pytest.mark.slow
 def test_refinement_is_skipped_exactly_when_the_finalists_agree_within_the_noise_floor(problem):
     x_table1 = [float(v) for v in jf.tuning.from_gains(problem.space, problem.base_gains)]
     far = [problem.space.upper[0], problem.space.lower[1], problem.space.upper[2]]
@@ -180,9 +182,11 @@ def test_refinement_is_skipped_exactly_when_the_finalists_agree_within_the_noise
     assert not skip
 
 
+@pytest.mark.slow
 def test_a_skipped_refinement_hands_on_its_start_and_the_result_still_saves(problem, tmp_path):
+    # PSO(4, 2) and Seeds(train=2, holdout=2): the swarm program of the progress and save tests
     res = jf.tune(
-        problem, (jf.PSO(6, 3), jf.Refine(n_steps=2)), jf.Seeds(train=2, holdout=2), key=KEY
+        problem, (jf.PSO(4, 2), jf.Refine(n_steps=2)), jf.Seeds(train=2, holdout=2), key=KEY
     )
     report = res.stages["refine"]
     if report.details.get("skipped"):
@@ -231,6 +235,7 @@ class RandomSearch:
         return state["f"]
 
 
+@pytest.mark.slow
 def test_a_users_own_stage_runs_between_pso_and_the_report(problem):
     seen = []
     res = jf.tune(
@@ -267,6 +272,7 @@ def test_a_stage_without_the_protocol_is_refused(problem):
 # --- progress: phases on a terminal or when asked, silent in pipes ----------------------------
 
 
+@pytest.mark.slow
 def test_progress_is_shown_when_asked_and_silent_in_a_pipe(problem):
     err = io.StringIO()
     with contextlib.redirect_stderr(err):

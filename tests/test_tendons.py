@@ -145,6 +145,7 @@ def test_tension_one_sided_and_slack_transmits_nothing(tp):
     )
 
 
+@pytest.mark.slow
 def test_smooth_tension_finite_gradients_and_limit(tp):
     def f_of(x, width):
         return tendons.one_sided(x, width)
@@ -180,6 +181,7 @@ def _energy_drift(tp, state0, t_final, substeps):
     return float(jnp.max(jnp.abs(e - e[0])) / jnp.max(kin)), tens, states
 
 
+@pytest.mark.slow
 def test_energy_conserved_undamped_all_taut(tp):
     tp0 = _undamped(tp)
     st = tendons.rest_state(tp0, jnp.asarray([0.3]), jnp.zeros(1))
@@ -189,6 +191,7 @@ def test_energy_conserved_undamped_all_taut(tp):
     assert drift < 1e-8, drift
 
 
+@pytest.mark.slow
 def test_energy_conserved_through_slack(tp):
     """Low pretension: the tendons go slack and re-tension; energy still conserved (C1 energy)."""
     tp0 = _undamped(tp)._replace(f_min=jnp.asarray([0.1, 0.1]), f_internal=jnp.asarray(0.5))
@@ -277,6 +280,7 @@ def _open_loop_loss(tp):
     return loss
 
 
+@pytest.mark.slow
 def test_jit_vmap_grad_open_loop_and_finite_differences(tp):
     loss = _open_loop_loss(tp)
     k0, w = jnp.asarray(25e3), jnp.asarray(0.5)
@@ -368,6 +372,7 @@ def test_contact_force_geometry_and_direction():
     assert abs(float(f_t)) <= float(obj.friction * f_n) + 1e-12
 
 
+@pytest.mark.slow
 def test_contact_energy_conserved_undamped_frictionless(tp):
     obj = contact.above(tp.link.length, 0.305, damping=0.0, friction=0.0)
     tp0 = _undamped(tp)._replace(contact=obj)
