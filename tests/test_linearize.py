@@ -102,7 +102,12 @@ def _obs0():
 TUNED_ERL = {"c": 100.10199737548828, "k": 116.93673706054688, "K": 105.30911254882812}
 
 
-@pytest.mark.parametrize("tuned", [False, True], ids=["table1_decays", "tuned_grows"])
+# tuned_grows: slow (a second closed-loop compile); table1_decays keeps the check fast.
+@pytest.mark.parametrize(
+    "tuned",
+    [False, pytest.param(True, marks=pytest.mark.slow)],
+    ids=["table1_decays", "tuned_grows"],
+)
 def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop, tuned):
     """A 10 urad perturbation of the nonlinear closed loop (0.4 s): it follows `A^k dx0` and its
     dominant modal coordinate `(V^-1 dx_k)_i` decays (Table 1) or grows (tuned) like `|z_i|^k`,

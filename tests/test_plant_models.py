@@ -51,6 +51,7 @@ def test_config_resolve_dispatches_and_rejects_mixed_models(tp):
         cfg.resolve(tp, jf.plants.finger())
 
 
+@pytest.mark.slow
 def test_cost_path_equals_trajectory_metric_on_the_tendon_plant(tp):
     """The cost scan (no stored trajectory) is the eq. (38) integral of the recorded rollout."""
     cost = jf.make_cost(tp, CTRL, SCEN, t_final=0.4)

@@ -295,6 +295,7 @@ def test_progress_is_shown_when_asked_and_silent_in_a_pipe(problem):
 # --- results that save themselves: the files of `jaxfinger tune` --------------------------------
 
 
+@pytest.mark.slow
 def test_save_writes_what_the_command_line_writes(tmp_path):
     argv = [
         "tune",

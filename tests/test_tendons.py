@@ -33,7 +33,12 @@ PAIR2 = np.array([[0.010, -0.008, 0.0, 0.0], [0.0, 0.0, 0.007, -0.007]])  # two 
 N1 = np.array([[0.010, 0.010, 0.010, -0.010], [0.008, 0.008, 0.0, -0.006], [0.007, 0, 0, -0.004]])
 
 
-@pytest.mark.parametrize("routing", [PAIR2, N1], ids=["antagonistic", "n+1"])
+# n+1 routing: slow (a second vmapped distribution compile); its infeasible case stays fast.
+@pytest.mark.parametrize(
+    "routing",
+    [PAIR2, pytest.param(N1, marks=pytest.mark.slow)],
+    ids=["antagonistic", "n+1"],
+)
 def test_distribution_exact_when_feasible_and_within_bounds(routing):
     rng = np.random.default_rng(0)
     n = routing.shape[0]
