@@ -8,19 +8,23 @@
 
 Data axes (`plant.*`, `scenario.*`, `gains.*`) are one compiled, vmapped program per static
 group; the static axes (`config.dt`, `config.substeps`, `config.integrator`, `config.model`) and
-the controllers make the groups. Each group is resolved once: with `substeps` automatic the
-group runs at the largest recommended count over its true plants (one compilation, not one per
-plant); with `substeps` given, a point whose true plant it integrates unstably is reported
-(`status` "unstable" and `stable_substeps`) and not run, and the rest goes on. Points that
-resolve to the same program share it.
+the controllers make the groups. Each distinct true plant is resolved once: with `substeps`
+automatic every point runs at its own true plant's recommended count, as `jf.simulate` and
+`jf.make_cost` would run that point (so a sweep point equals a single evaluation), and the points
+of one count share a program (a map over tendon stiffness 1-1000 N m/rad compiles one program per
+count, 1 to 14 at 1 ms); fix `config.substeps` to run the whole map as one program. With
+`substeps` given, a point whose true plant it integrates unstably is reported (`status`
+"unstable" and `stable_substeps`) and not run, and the rest goes on. Only the swept fields are
+batched: the rest of the plant, scenario and gains is one value the chunk shares.
 
-Evaluation is chunked (`chunk_size` rollouts at a time, the last chunk padded so no chunk
-retraces) and spread over every device (`shard_evaluate`; every process's devices after
+Evaluation is chunked (chunks of equal size, at most `chunk_size` rollouts, the last one padded
+so no chunk retraces; one chunk is dispatched before the previous one is fetched) and spread
+over every device (`shard_evaluate`; every process's devices after
 `jax.distributed.initialize`). With `out`, each finished chunk is an atomic file
 `out/chunks/chunk_NNNNNN.npz`; `resume=True` reloads them after a kill and computes only the
-rest. `out/spec.json` holds a fingerprint of the sweep, so another sweep
-refuses to resume there. A diverged rollout is a row like any other: `diverged` True,
-`t_diverged` its time, every metric `inf`.
+rest. `out/spec.json` holds a fingerprint of the sweep, so another sweep refuses to resume
+there. A diverged rollout is a row like any other: `diverged` True, `t_diverged` its time, every
+metric `inf`.
 """
 
 from __future__ import annotations
@@ -30,11 +34,12 @@ import dataclasses
 import functools
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import jax
 import numpy as np
 
+from .. import _legacy
 from .. import controllers as controllers_mod
 from ..controllers.base import Controller, gains_to_dict
 from ..dynamics import models, stability, tendons
@@ -49,9 +54,11 @@ from ..sim.scenarios import Scenario
 from ..sim.summary import METRICS, metric_values, summary_terms
 from . import distributed, sharding, sweep_checks, sweep_store
 from .axes import as_axes, points
+from .sample import Sample
+from .sweep_run import SweepRun
 from .table import SweepResult, build_columns
 
-__all__ = ["SweepResult", "sweep"]
+__all__ = ["Sample", "SweepResult", "SweepRun", "sweep"]
 
 _TRACES: collections.Counter = collections.Counter()  # (controller name, config) -> traces
 
@@ -66,24 +73,24 @@ def _set_path(tree, path: Sequence[str], value):
     return tree._replace(**{head: _set_path(getattr(tree, head), rest, value)})
 
 
-def _batched(base, values: dict, rows: np.ndarray, dtype):
-    """`base` (a NamedTuple pytree) with every leaf given a leading axis of `len(rows)` and the
-    swept fields (`{field path: (N,) values}`) set from `values[...][rows]`."""
-    b = len(rows)
+def _cast(base, dtype):
+    """`base` (a NamedTuple pytree) as NumPy leaves of `dtype` (integer leaves keep theirs)."""
 
     def leaf(x):
         x = np.asarray(x)
-        kind = x.dtype if x.dtype.kind in "ui" else dtype
-        return np.broadcast_to(x.astype(kind), (b, *x.shape)).copy()
+        return x if x.dtype.kind in "ui" else x.astype(dtype)
 
-    out = jax.tree.map(leaf, base)
-    for path, column in values.items():
-        old = out
-        for p in path.split("."):
-            old = getattr(old, p)
-        new = np.asarray(column[rows], dtype=dtype).reshape((b,) + (1,) * (old.ndim - 1))
-        out = _set_path(out, path.split("."), np.broadcast_to(new, old.shape).copy())
-    return out
+    return jax.tree.map(leaf, base)
+
+
+def _with_point(base, path: Sequence[str], value):
+    """`base` with the field at `path` set to the scalar `value`, broadcast over its shape
+    (over the joints); traceable, so it runs inside the vmapped program."""
+    old = base
+    for p in path:
+        old = getattr(old, p)
+    new = jax.numpy.broadcast_to(jax.numpy.asarray(value, old.dtype), old.shape)
+    return _set_path(base, path, new)
 
 
 def _concrete(base, values: dict, row: int):
@@ -113,8 +120,11 @@ def _check_axes(axes, ctrls, plant, scenario, config) -> None:
                             f"{list(ctrl.default_gains._fields)})"
                         )
                     bound = ctrl.bounds.get(axis.field)
-                    for v in axis.values:
-                        if bound is not None and not bound.contains(np.asarray(v)):
+                    values = np.asarray(axis.values, dtype=float)
+                    if bound is None or bound.contains(values):  # all at once: fast
+                        continue
+                    for v in axis.values:  # the first value outside, for the message
+                        if not bound.contains(np.asarray(v)):
                             raise ValueError(
                                 f"{v:g} is outside the allowed range {bound.describe()} of "
                                 f"{ctrl.name} gain {axis.field}"
@@ -175,33 +185,56 @@ def _base_gains(gains, ctrls) -> dict:
 
 
 @functools.cache
-def _evaluator(controller, config, window, metrics, weights, n_joints):
-    """The sharded, vmapped summary of one static group: `((gains, plant, scen)) -> dict`."""
+def _evaluator(controller, config, window, metrics, weights, n_joints, paths):
+    """The sharded, vmapped summary of one static group.
 
-    def batched(data):
+    `evaluate(columns, gains, plant, scenario) -> (values, diverged, t_diverged)`: `columns`
+    holds one `(B,)` array per swept field (`paths`: `(group, field path)` pairs, `group` one of
+    "gains", "plant", "scenario"), the only batched data; the base gains, plant and scenario
+    are replicated, so a field nobody sweeps (the scenario's noise key, the plant's masses)
+    stays one value for the whole chunk instead of `B` copies.
+    """
+
+    def batched(columns, gains, plant, scen):
         _TRACES[(controller.name, config)] += 1  # runs once per trace (tests: no retracing)
 
-        def one(gains, plant, scen):
-            summary = summary_terms(plant, controller, gains, scen, config, window)
+        def one(point):
+            data = {"gains": gains, "plant": plant, "scenario": scen}
+            # Not strict: with no data axis `point` is one dummy value and `paths` is empty.
+            for (group, path), value in zip(paths, point, strict=False):
+                data[group] = _with_point(data[group], path, value)
+            summary = summary_terms(
+                data["plant"], controller, data["gains"], data["scenario"], config, window
+            )
             values = metric_values(summary, metrics, n_joints, weights)
             return values, summary.terms.diverged, summary.t_diverged
 
-        return jax.vmap(one)(*data)
+        return jax.vmap(one)(columns)
 
     # All devices: after jax.distributed.initialize() the chunk is split over every process.
     mesh = sharding.particle_mesh(jax.devices())
     return sharding.shard_evaluate(batched, mesh=mesh)
 
 
-def _resolve(cfg: SimConfig, true_plant, axes, pts, row) -> SimConfig:
-    """`cfg.resolve(true_plant)`; a refusal other than instability names the point."""
+def _resolve(cfg: SimConfig, point_plants, axes, pts, row) -> SimConfig:
+    """`cfg.resolve(*point_plants)`; a refusal other than instability names the point."""
     try:
-        return cfg.resolve(true_plant)
+        return cfg.resolve(*point_plants)
     except UnstableError:
         raise
     except ValueError as err:
         at = ", ".join(f"{a.name}={pts[a.name][row]}" for a in axes)
         raise ValueError(f"the point {at}: {' '.join(str(err).split())}") from None
+
+
+def _stable_substeps(cfg: SimConfig, plant) -> int:
+    """A substep count that integrates `plant` stably (tendon plants: the recommended one,
+    not searched down to the least)."""
+    if models.is_tendon(plant):
+        return tendons.recommended_substeps(plant, cfg.dt, cfg.integrator)
+    rigid = cfg.model == "rigid" or (cfg.model == "auto" and plants_mod.is_rigid(plant))
+    least = cfg.substeps or 1
+    return stability.minimum_stable_substeps(plant, cfg.dt, cfg.integrator, rigid, least)
 
 
 def _static_groups(pts, axes, plant, scenario, config, n_points):
@@ -227,32 +260,24 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
     resolved_of: dict = {}  # key -> (asked config, resolved config | None, stable substeps)
     for key, row in first.items():
         cfg = config.replace(**{a.field: pts[a.name][row] for a in static}) if static else config
-        true_plant = models.scale_inertia(_concrete(plant, plant_axes, row), scale[row])
+        # The point's nominal plant and, at an inertia scale other than 1, its true plant, as
+        # `SimConfig.resolve_for` resolves a single evaluation of the point.
+        point_plant = _concrete(plant, plant_axes, row)
+        point_plants = [point_plant]
+        if scale[row] != 1.0:
+            point_plants.append(models.scale_inertia(point_plant, scale[row]))
         try:
-            resolved_of[key] = (cfg, _resolve(cfg, true_plant, axes, pts, row), 0)
+            resolved_of[key] = (cfg, _resolve(cfg, point_plants, axes, pts, row), 0)
         except UnstableError:  # any other ValueError is the user's: raised, naming the point
-            if models.is_tendon(true_plant):  # a stable count (not searched down to the least)
-                n = tendons.recommended_substeps(true_plant, cfg.dt, cfg.integrator)
-            else:
-                auto_rigid = cfg.model == "auto" and plants_mod.is_rigid(true_plant)
-                rigid = cfg.model == "rigid" or auto_rigid
-                n = stability.minimum_stable_substeps(
-                    true_plant, cfg.dt, cfg.integrator, rigid, cfg.substeps or 1
-                )
+            n = max(_stable_substeps(cfg, p) for p in point_plants)
             resolved_of[key] = (cfg, None, n)
-    # Automatic substeps: one count per static group, the largest its true plants need.
-    group_substeps: dict = {}
-    for cfg, resolved, _ in resolved_of.values():
-        if resolved is not None and cfg.substeps is None:
-            g = (cfg, resolved.model)
-            group_substeps[g] = max(group_substeps.get(g, 1), resolved.substeps)
+    # Automatic substeps: each point at its own count, as `jf.simulate` and `jf.make_cost` run
+    # it; points with the same count share one program.
     programs, program_of = [], {}
     for key, (cfg, resolved, n) in resolved_of.items():
         if resolved is None:
             program_of[key] = (-1, cfg.substeps, n)
             continue
-        if cfg.substeps is None:
-            resolved = resolved.replace(substeps=group_substeps[(cfg, resolved.model)])
         if resolved not in programs:
             programs.append(resolved)
         program_of[key] = (programs.index(resolved), resolved.substeps, 0)
@@ -263,7 +288,8 @@ def _static_groups(pts, axes, plant, scenario, config, n_points):
 def _run_plan(
     plan,
     loaded,
-    compute,
+    dispatch,
+    finish,
     save,
     values,
     diverged,
@@ -273,12 +299,14 @@ def _run_plan(
     bar,
     callback,
 ) -> None:
-    """Fill the result columns chunk by chunk (loaded from its file, or computed and saved)."""
-    for k, (ci, pi, rows, size) in enumerate(plan):
-        chunk = loaded.get(k)
-        if chunk is None:
-            chunk = compute(ci, pi, rows, size)
-            save(k, chunk)
+    """Fill the result columns chunk by chunk (loaded from its file, or computed and saved).
+
+    One chunk ahead: chunk `k + 1` is dispatched (JAX runs it asynchronously) before chunk `k`'s
+    result is fetched, saved and recorded, so the devices do not wait for the host in between.
+    """
+
+    def record(k, chunk) -> None:
+        ci, _, rows, _ = plan[k]
         idx = ci * n_points + rows
         for m in metrics:
             values[m][idx] = chunk[f"metric_{m}"]
@@ -290,6 +318,43 @@ def _run_plan(
             bar.update(k + 1, best, float(finite.mean()) if finite.size else float("nan"))
         if callback is not None:
             callback(k + 1, len(plan))
+
+    pending = None  # (k, the dispatched, not yet fetched result of chunk k)
+    for k, (ci, pi, rows, size) in enumerate(plan):
+        chunk = loaded.get(k)
+        started = None if chunk is not None else (k, dispatch(ci, pi, rows, size))
+        if pending is not None:
+            done = finish(pending[1], len(plan[pending[0]][2]))
+            save(pending[0], done)
+            record(pending[0], done)
+        pending = started
+        if chunk is not None:
+            record(k, chunk)
+    if pending is not None:
+        done = finish(pending[1], len(plan[pending[0]][2]))
+        save(pending[0], done)
+        record(pending[0], done)
+
+
+#: The previous version's keywords of `Sample` and `SweepRun` (deprecated): `{old: field}`.
+_SAMPLE = {"n": "n", "seed": "seed"}
+_RUN = {k: k for k in ("out", "resume", "chunk_size", "callback")} | {"show_progress": "progress"}
+
+
+def _options(sample, run, legacy: dict) -> tuple[Sample, SweepRun]:
+    """The option objects (built from the deprecated keywords where given), checked."""
+    if isinstance(sample, str):
+        sample = _legacy.group("jf.sweep", legacy, "sample", None, Sample, "jf.Sample", _SAMPLE,
+                               base={"method": sample}) or Sample(sample)  # fmt: skip
+    else:
+        sample = _legacy.group("jf.sweep", legacy, "sample", sample, None, "jf.Sample", _SAMPLE)
+    run = _legacy.group("jf.sweep", legacy, "run", run, SweepRun, "jf.SweepRun", _RUN)
+    _legacy.refuse_rest("jf.sweep", legacy)
+    if not isinstance(sample, Sample):
+        raise TypeError(f"sample must be a jf.Sample or a method name, got {sample!r}")
+    if not isinstance(run, SweepRun | None):
+        raise TypeError(f"run must be a jf.SweepRun, got {type(run).__name__}")
+    return sample, run or SweepRun()
 
 
 def sweep(
@@ -303,14 +368,9 @@ def sweep(
     metrics: Sequence[str] = ("paper",),
     weights=(0.999, 0.001),
     window=(0.0, None),
-    sample: str = "grid",
-    n: int | None = None,
-    seed: int = 0,
-    chunk_size: int = 1024,
-    out: str | os.PathLike | None = None,
-    resume: bool = False,
-    show_progress: bool | None = None,
-    callback: Callable[[int, int], None] | None = None,
+    sample: Sample | str = "grid",
+    run: SweepRun | None = None,
+    **legacy,
 ) -> SweepResult:
     """Evaluate `metrics` at every point of `axes` for every controller.
 
@@ -323,20 +383,27 @@ def sweep(
         controller's defaults).
       config: the base `SimConfig` (default `SimConfig(t_final=6.0)`); config axes override.
       metrics: names from `jaxfinger.sim.summary.METRICS`; `weights` of "paper"; `window` (s).
-      sample: "grid", "random" or "sobol" (`n` points, `seed` for "random").
-      chunk_size: rollouts per compiled call (bounded memory).
-      out: folder for the chunk files (resumable), `sweep.csv` and `sweep.npz`.
-      resume: continue the sweep in `out` from its finished chunks.
-      show_progress: a progress line on stderr per chunk (None, the default: when stderr is a
-        terminal or in Jupyter, never in pipes; False: never).
-      callback: `callback(chunks_done, chunks_total)` after every chunk (e.g. to stop).
+      sample: `jf.Sample(method, n, seed)`: the grid (default), or `n` "random" or "sobol"
+        points; a method name alone is `jf.Sample(method)`.
+      run: `jf.SweepRun(out, resume, chunk_size, progress, callback)`: the output folder
+        (resumable chunk files, `sweep.csv`, `sweep.npz`), rollouts per compiled call, the
+        progress line and a per-chunk callback (default `jf.SweepRun()`: nothing written).
+      **legacy: the previous version's keywords (`n`, `seed`; `out`, `resume`, `chunk_size`,
+        `show_progress`, `callback`), deprecated: each group becomes its object with a
+        `DeprecationWarning`.
 
     Returns:
       A `SweepResult`.
+
+    Raises:
+      TypeError: an unknown keyword.
     """
     t_start = time.perf_counter()
+    sample, run = _options(sample, run, legacy)
+    sample, n, seed = sample.method, sample.n, sample.seed
+    out, resume, chunk_size = run.out, run.resume, run.chunk_size
+    show_progress, callback = run.progress, run.callback
     axes = as_axes(axes)
-    sweep_checks.check_options(sample, n, seed, out, resume)
     ctrls = _controllers(controllers)
     sweep_checks.check_size(axes, sample, n, len(ctrls))  # before anything is allocated
     plant = plants_mod.finger() if plant is None else models.as_plant(plant)
@@ -356,8 +423,6 @@ def sweep(
     weights, window = objective.weights, objective.window
     if window[0] > config.t_final - config.dt + 1e-12:
         raise ValueError(f"window starts at {window[0]} s, after the {config.t_final:g} s horizon")
-    if not (isinstance(chunk_size, int) and chunk_size >= 1):
-        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     models.check(plant)
     base_gains = _base_gains(gains, ctrls)
     _check_axes(axes, ctrls, plant, scenario, config)
@@ -375,7 +440,9 @@ def sweep(
     for ci, _ in enumerate(ctrls):
         for pi, _ in enumerate(programs):
             rows = np.flatnonzero(row_program == pi)
-            size = min(chunk_size, len(rows))
+            # Chunks of equal size (the fewest of at most `chunk_size` rows): padding the last
+            # one to `chunk_size` would compute up to a chunk of repeated rows.
+            size = -(-len(rows) // -(-len(rows) // chunk_size))
             plan += [(ci, pi, rows[i : i + size], size) for i in range(0, len(rows), size)]
     spec = {
         "axes": [dataclasses.asdict(a) for a in axes],
@@ -412,17 +479,35 @@ def sweep(
     scen_axes = {a.field: pts[a.name] for a in axes if a.group == "scenario"}
     gain_axes = {a.field: pts[a.name] for a in axes if a.group == "gains"}
 
-    def compute(ci, pi, rows, size) -> dict:
+    # The swept data fields, `{(group, field path): (n_points,) values}`, and the base data
+    # every point shares.
+    swept = {
+        (group, tuple(field.split("."))): values
+        for group, columns in (
+            ("gains", gain_axes),
+            ("plant", data_axes["plant"]),
+            ("scenario", scen_axes),
+        )  # fmt: skip
+        for field, values in columns.items()
+    }
+    paths = tuple(swept)
+    base_plant, base_scen = _cast(plant, dtype), _cast(scenario, dtype)
+
+    def dispatch(ci, pi, rows, size):
+        """Start chunk `(ci, pi, rows)` on the devices; its result, not yet on the host."""
         padded = np.concatenate([rows, np.repeat(rows[-1:], size - len(rows))])
         ctrl = ctrls[ci]
-        data = (
-            _batched(base_gains[ctrl.name], gain_axes, padded, dtype),
-            _batched(plant, data_axes["plant"], padded, dtype),
-            _batched(scenario, scen_axes, padded, dtype),
+        # No data axis (only static ones): one dummy column gives the chunk its rows.
+        columns = tuple(np.asarray(c[padded], dtype) for c in swept.values()) or (
+            np.zeros(size, dtype),
         )
-        evaluate = _evaluator(ctrl, programs[pi], window, metrics, weights, n_joints)
-        vals, div, td = jax.tree.map(distributed.to_host, evaluate(data))  # every process
-        m = len(rows)
+        evaluate = _evaluator(ctrl, programs[pi], window, metrics, weights, n_joints, paths)
+        gains0 = _cast(base_gains[ctrl.name], dtype)
+        return evaluate(columns, gains0, base_plant, base_scen)
+
+    def finish(out, m: int) -> dict:
+        """The first `m` rows of a dispatched chunk's result, on the host."""
+        vals, div, td = jax.tree.map(distributed.to_host, out)  # every process
         chunk = {f"metric_{name}": np.asarray(v[:m], float) for name, v in vals.items()}
         chunk.update(diverged=np.asarray(div[:m]), t_diverged=np.asarray(td[:m], float))
         return chunk
@@ -448,8 +533,8 @@ def sweep(
 
     loaded = {k: stored(k) for k in range(len(plan))} if resume else {}
     try:
-        _run_plan(plan, loaded, compute, save, values, diverged, t_div, metrics, n_points, bar,
-                  callback)  # fmt: skip
+        _run_plan(plan, loaded, dispatch, finish, save, values, diverged, t_div, metrics,
+                  n_points, bar, callback)  # fmt: skip
     finally:
         if bar is not None:
             bar.close()
