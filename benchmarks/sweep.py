@@ -118,7 +118,9 @@ def bench_map() -> dict:
     def run_bare(i):
         return bare(gains(i), plant, scen_k)
 
-    def run_sweep(i, chunk_size=jf.SweepRun().chunk_size):  # the default: 8192
+    default_chunk = jf.SweepRun().chunk_size  # 8192
+
+    def run_sweep(i, chunk_size=default_chunk):
         res = jf.sweep({"gains.K": k_values * (1 + 1e-3 * i)}, ctrl, scenario=scen,
                        config=config, metrics=("mse",),
                        run=jf.SweepRun(chunk_size=chunk_size, progress=False))  # fmt: skip
