@@ -43,8 +43,14 @@ def test_sweep_runs_the_plant_of_the_file(stiff, tmp_path, capsys):
     assert cli.main([*argv, "--metric", "mse", "--quiet", "--out", str(out)]) == 0
     with np.load(out / "sweep.npz", allow_pickle=False) as z:
         got = z["mse"]
-    want = jf.sweep(["gains.K=10,20"], "ndo_nftsm", plant=plant, config=jf.SimConfig(t_final=0.05),
-                    metrics=("mse",), scenario=jf.scenarios.nominal())  # the command's default
+    want = jf.sweep(
+        ["gains.K=10,20"],
+        "ndo_nftsm",
+        plant=plant,
+        config=jf.SimConfig(t_final=0.05),
+        metrics=("mse",),
+        scenario=jf.scenarios.nominal(),
+    )  # the command's default
     np.testing.assert_array_equal(got, want["mse"])
 
 
