@@ -40,11 +40,9 @@ import jax
 import numpy as np
 
 from .. import _legacy
-from .. import controllers as controllers_mod
-from ..controllers.base import Controller, gains_to_dict
-from ..dynamics import models, stability, tendons
+from ..controllers.base import gains_to_dict
+from ..dynamics import models
 from ..dynamics import plants as plants_mod
-from ..dynamics.checks import UnstableError
 from ..dynamics.plants import Plant
 from ..io import files, progress, provenance
 from ..sim import scenarios as scenarios_mod
@@ -52,7 +50,7 @@ from ..sim.config import SimConfig
 from ..sim.objective import Objective
 from ..sim.scenarios import Scenario
 from ..sim.summary import METRICS, metric_values, summary_terms
-from . import distributed, sharding, sweep_checks, sweep_store
+from . import distributed, sharding, sweep_checks, sweep_points, sweep_store
 from .axes import as_axes, points
 from .sample import Sample
 from .sweep_run import SweepRun
@@ -61,124 +59,6 @@ from .table import SweepResult, build_columns
 __all__ = ["Sample", "SweepResult", "SweepRun", "sweep"]
 
 _TRACES: collections.Counter = collections.Counter()  # (controller name, config) -> traces
-
-
-# --- building the batched data -----------------------------------------------------------------
-
-
-def _set_path(tree, path: Sequence[str], value):
-    head, *rest = path
-    if not rest:
-        return tree._replace(**{head: value})
-    return tree._replace(**{head: _set_path(getattr(tree, head), rest, value)})
-
-
-def _cast(base, dtype):
-    """`base` (a NamedTuple pytree) as NumPy leaves of `dtype` (integer leaves keep theirs)."""
-
-    def leaf(x):
-        x = np.asarray(x)
-        return x if x.dtype.kind in "ui" else x.astype(dtype)
-
-    return jax.tree.map(leaf, base)
-
-
-def _with_point(base, path: Sequence[str], value):
-    """`base` with the field at `path` set to the scalar `value`, broadcast over its shape
-    (over the joints); traceable, so it runs inside the vmapped program."""
-    old = base
-    for p in path:
-        old = getattr(old, p)
-    new = jax.numpy.broadcast_to(jax.numpy.asarray(value, old.dtype), old.shape)
-    return _set_path(base, path, new)
-
-
-def _concrete(base, values: dict, row: int):
-    """`base` with the swept fields of one point (numbers broadcast over joints)."""
-    out = base
-    for path, column in values.items():
-        old = out
-        for p in path.split("."):
-            old = getattr(old, p)
-        new = np.broadcast_to(np.asarray(column[row], np.asarray(old).dtype), np.shape(old))
-        out = _set_path(out, path.split("."), jax.numpy.asarray(new))
-    return out
-
-
-# --- checks ------------------------------------------------------------------------------------
-
-
-def _check_axes(axes, ctrls, plant, scenario, config) -> None:
-    """One-line ValueError naming the axis for a value the sweep cannot run."""
-    for axis in axes:
-        try:
-            if axis.group == "gains":
-                for ctrl in ctrls:
-                    if axis.field not in ctrl.default_gains._fields:
-                        raise ValueError(
-                            f"{ctrl.name} has no gain {axis.field!r} (gains: "
-                            f"{list(ctrl.default_gains._fields)})"
-                        )
-                    bound = ctrl.bounds.get(axis.field)
-                    values = np.asarray(axis.values, dtype=float)
-                    if bound is None or bound.contains(values):  # all at once: fast
-                        continue
-                    for v in axis.values:  # the first value outside, for the message
-                        if not bound.contains(np.asarray(v)):
-                            raise ValueError(
-                                f"{v:g} is outside the allowed range {bound.describe()} of "
-                                f"{ctrl.name} gain {axis.field}"
-                            )
-            elif axis.group == "plant":
-                for v in axis.values:
-                    path = models.field_path(plant, axis.field)
-                    models.check(_concrete(plant, {path: np.asarray([v])}, 0))
-            elif axis.group == "scenario":
-                for v in axis.values:
-                    scen = _concrete(scenario, {axis.field: np.asarray([v])}, 0)
-                    scenarios_mod.check(scen, config.dt)
-            elif axis.field == "dt":
-                for v in axis.values:
-                    config.replace(dt=v)
-                    scenarios_mod.check(scenario, v)
-            else:
-                for v in axis.values:
-                    config.replace(**{axis.field: v})
-        except ValueError as err:
-            raise ValueError(f"axis {axis.name!r}: {' '.join(str(err).split())}") from None
-
-
-def _controllers(controllers) -> tuple[Controller, ...]:
-    if isinstance(controllers, str | Controller):
-        controllers = [controllers]
-    if not isinstance(controllers, list | tuple):
-        raise TypeError(
-            f"controllers must be a name, a Controller or a list of them, got {controllers!r}"
-        )
-    out = tuple(controllers_mod.as_controller(c, "each of controllers") for c in controllers)
-    if not out:
-        raise ValueError("controllers must name at least one controller")
-    names = [c.name for c in out]
-    if len(set(names)) != len(names):
-        raise ValueError(f"controllers are given twice: {names}")
-    return out
-
-
-def _base_gains(gains, ctrls) -> dict:
-    if gains is None:
-        gains = {}
-    elif not isinstance(gains, dict):
-        if len(ctrls) != 1:
-            raise ValueError("gains for several controllers: pass {controller name: gains}")
-        gains = {ctrls[0].name: gains}
-    unknown = sorted(set(gains) - {c.name for c in ctrls})
-    if unknown:
-        raise ValueError(f"gains given for controllers not swept: {unknown}")
-    out = {}
-    for c in ctrls:
-        g = gains.get(c.name, c.default_gains)
-        out[c.name] = c.validate(c.gains(**g) if isinstance(g, dict) else g)
-    return out
 
 
 # --- evaluation --------------------------------------------------------------------------------
@@ -202,7 +82,7 @@ def _evaluator(controller, config, window, metrics, weights, n_joints, paths):
             data = {"gains": gains, "plant": plant, "scenario": scen}
             # Not strict: with no data axis `point` is one dummy value and `paths` is empty.
             for (group, path), value in zip(paths, point, strict=False):
-                data[group] = _with_point(data[group], path, value)
+                data[group] = sweep_points.with_point(data[group], path, value)
             summary = summary_terms(
                 data["plant"], controller, data["gains"], data["scenario"], config, window
             )
@@ -214,75 +94,6 @@ def _evaluator(controller, config, window, metrics, weights, n_joints, paths):
     # All devices: after jax.distributed.initialize() the chunk is split over every process.
     mesh = sharding.particle_mesh(jax.devices())
     return sharding.shard_evaluate(batched, mesh=mesh)
-
-
-def _resolve(cfg: SimConfig, point_plants, axes, pts, row) -> SimConfig:
-    """`cfg.resolve(*point_plants)`; a refusal other than instability names the point."""
-    try:
-        return cfg.resolve(*point_plants)
-    except UnstableError:
-        raise
-    except ValueError as err:
-        at = ", ".join(f"{a.name}={pts[a.name][row]}" for a in axes)
-        raise ValueError(f"the point {at}: {' '.join(str(err).split())}") from None
-
-
-def _stable_substeps(cfg: SimConfig, plant) -> int:
-    """A substep count that integrates `plant` stably (tendon plants: the recommended one,
-    not searched down to the least)."""
-    if models.is_tendon(plant):
-        return tendons.recommended_substeps(plant, cfg.dt, cfg.integrator)
-    rigid = cfg.model == "rigid" or (cfg.model == "auto" and plants_mod.is_rigid(plant))
-    least = cfg.substeps or 1
-    return stability.minimum_stable_substeps(plant, cfg.dt, cfg.integrator, rigid, least)
-
-
-def _static_groups(pts, axes, plant, scenario, config, n_points):
-    """Resolve each distinct (static values, true plant) once.
-
-    Returns `(programs, row_program, substeps, stable)`: the distinct resolved configs, the
-    per-point index into them (-1: unstable), the substeps per point (used, or asked for an
-    unstable point) and the stable substep count of each unstable point (0 elsewhere).
-    """
-    static = [a for a in axes if a.static]
-    plant_axes = {
-        models.field_path(plant, a.field): pts[a.name] for a in axes if a.group == "plant"
-    }
-    scale = pts.get("scenario.inertia_scale")
-    scale = np.full(n_points, float(np.asarray(scenario.inertia_scale))) if scale is None else scale
-    static_keys = list(zip(*(pts[a.name] for a in static), strict=True)) if static else None
-    plant_cols = [*plant_axes.values(), scale]
-    plant_keys = list(zip(*(np.asarray(c, float).tolist() for c in plant_cols), strict=True))
-    keys = plant_keys if static_keys is None else list(zip(static_keys, plant_keys, strict=True))
-    first: dict = {}  # key -> first row with it
-    for row, key in enumerate(keys):
-        first.setdefault(key, row)
-    resolved_of: dict = {}  # key -> (asked config, resolved config | None, stable substeps)
-    for key, row in first.items():
-        cfg = config.replace(**{a.field: pts[a.name][row] for a in static}) if static else config
-        # The point's nominal plant and, at an inertia scale other than 1, its true plant, as
-        # `SimConfig.resolve_for` resolves a single evaluation of the point.
-        point_plant = _concrete(plant, plant_axes, row)
-        point_plants = [point_plant]
-        if scale[row] != 1.0:
-            point_plants.append(models.scale_inertia(point_plant, scale[row]))
-        try:
-            resolved_of[key] = (cfg, _resolve(cfg, point_plants, axes, pts, row), 0)
-        except UnstableError:  # any other ValueError is the user's: raised, naming the point
-            n = max(_stable_substeps(cfg, p) for p in point_plants)
-            resolved_of[key] = (cfg, None, n)
-    # Automatic substeps: each point at its own count, as `jf.simulate` and `jf.make_cost` run
-    # it; points with the same count share one program.
-    programs, program_of = [], {}
-    for key, (cfg, resolved, n) in resolved_of.items():
-        if resolved is None:
-            program_of[key] = (-1, cfg.substeps, n)
-            continue
-        if resolved not in programs:
-            programs.append(resolved)
-        program_of[key] = (programs.index(resolved), resolved.substeps, 0)
-    table = np.asarray([program_of[key] for key in keys], dtype=np.int64).reshape(-1, 3)
-    return programs, table[:, 0], table[:, 1], table[:, 2]
 
 
 def _run_plan(
@@ -404,7 +215,7 @@ def sweep(
     out, resume, chunk_size = run.out, run.resume, run.chunk_size
     show_progress, callback = run.progress, run.callback
     axes = as_axes(axes)
-    ctrls = _controllers(controllers)
+    ctrls = sweep_checks.controllers_of(controllers)
     sweep_checks.check_size(axes, sample, n, len(ctrls))  # before anything is allocated
     plant = plants_mod.finger() if plant is None else models.as_plant(plant)
     scenario = scenarios_mod.nominal() if scenario is None else scenario
@@ -424,15 +235,15 @@ def sweep(
     if window[0] > config.t_final - config.dt + 1e-12:
         raise ValueError(f"window starts at {window[0]} s, after the {config.t_final:g} s horizon")
     models.check(plant)
-    base_gains = _base_gains(gains, ctrls)
-    _check_axes(axes, ctrls, plant, scenario, config)
+    base_gains = sweep_checks.base_gains_of(gains, ctrls)
+    sweep_checks.check_axes(axes, ctrls, plant, scenario, config)
     sweep_checks.check_base(axes, plant, scenario, config)  # base data against base config
     pts = points(axes, sample, n, seed)
     n_points = len(next(iter(pts.values()))) if pts else 1
     dtype = np.dtype(jax.numpy.result_type(plant.jbar))
     n_joints = models.n_joints(plant)
 
-    programs, row_program, row_substeps, stable = _static_groups(
+    programs, row_program, row_substeps, stable = sweep_points.static_groups(
         pts, axes, plant, scenario, config, n_points
     )
     # The plan: per (controller, program) the rows it runs, in chunks.
@@ -491,7 +302,7 @@ def sweep(
         for field, values in columns.items()
     }
     paths = tuple(swept)
-    base_plant, base_scen = _cast(plant, dtype), _cast(scenario, dtype)
+    base_plant, base_scen = sweep_points.cast(plant, dtype), sweep_points.cast(scenario, dtype)
 
     def dispatch(ci, pi, rows, size):
         """Start chunk `(ci, pi, rows)` on the devices; its result, not yet on the host."""
@@ -502,7 +313,7 @@ def sweep(
             np.zeros(size, dtype),
         )
         evaluate = _evaluator(ctrl, programs[pi], window, metrics, weights, n_joints, paths)
-        gains0 = _cast(base_gains[ctrl.name], dtype)
+        gains0 = sweep_points.cast(base_gains[ctrl.name], dtype)
         return evaluate(columns, gains0, base_plant, base_scen)
 
     def finish(out, m: int) -> dict:

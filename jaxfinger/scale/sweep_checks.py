@@ -3,6 +3,9 @@
 Every check raises a one-line `ValueError` (`TypeError` for a wrong type) naming the parameter
 and its allowed range, before anything is allocated, compiled or written:
 
+- axes and controllers (`check_axes`, `controllers_of`, `base_gains_of`): every value of an
+  axis the sweep can run (a gain the controller has, inside its range; a plant or scenario
+  value their checks accept; a static value its config takes), the controllers named once;
 - options: `n` an integer >= 1 (random / Sobol), `seed` in `[0, 2**32)`, `resume=True` only
   with `out`, `out` a non-empty path;
 - size: at most `MAX_ROWS` rows (points x controllers), counted from the axes alone;
@@ -26,16 +29,22 @@ import os
 
 import numpy as np
 
+from .. import controllers as controllers_mod
+from ..controllers.base import Controller
 from ..dynamics import models
 from ..io import manifest
 from ..sim import scenarios as scenarios_mod
+from . import sweep_points
 
 __all__ = [
     "MAX_ROWS",
+    "base_gains_of",
+    "check_axes",
     "check_base",
     "check_folder",
     "check_run",
     "check_size",
+    "controllers_of",
     "read_spec",
     "rows_digest",
 ]
@@ -173,3 +182,76 @@ def rows_digest(controller: int, program: int, rows: np.ndarray, pts: dict) -> s
         digest.update(name.encode())
         digest.update(values.tobytes() if values.dtype != object else repr(list(values)).encode())
     return digest.hexdigest()[:32]
+
+
+def check_axes(axes, ctrls, plant, scenario, config) -> None:
+    """One-line ValueError naming the axis for a value the sweep cannot run."""
+    for axis in axes:
+        try:
+            if axis.group == "gains":
+                for ctrl in ctrls:
+                    if axis.field not in ctrl.default_gains._fields:
+                        raise ValueError(
+                            f"{ctrl.name} has no gain {axis.field!r} (gains: "
+                            f"{list(ctrl.default_gains._fields)})"
+                        )
+                    bound = ctrl.bounds.get(axis.field)
+                    values = np.asarray(axis.values, dtype=float)
+                    if bound is None or bound.contains(values):  # all at once: fast
+                        continue
+                    for v in axis.values:  # the first value outside, for the message
+                        if not bound.contains(np.asarray(v)):
+                            raise ValueError(
+                                f"{v:g} is outside the allowed range {bound.describe()} of "
+                                f"{ctrl.name} gain {axis.field}"
+                            )
+            elif axis.group == "plant":
+                for v in axis.values:
+                    path = models.field_path(plant, axis.field)
+                    models.check(sweep_points.concrete(plant, {path: np.asarray([v])}, 0))
+            elif axis.group == "scenario":
+                for v in axis.values:
+                    scen = sweep_points.concrete(scenario, {axis.field: np.asarray([v])}, 0)
+                    scenarios_mod.check(scen, config.dt)
+            elif axis.field == "dt":
+                for v in axis.values:
+                    config.replace(dt=v)
+                    scenarios_mod.check(scenario, v)
+            else:
+                for v in axis.values:
+                    config.replace(**{axis.field: v})
+        except ValueError as err:
+            raise ValueError(f"axis {axis.name!r}: {' '.join(str(err).split())}") from None
+
+
+def controllers_of(controllers) -> tuple[Controller, ...]:
+    if isinstance(controllers, str | Controller):
+        controllers = [controllers]
+    if not isinstance(controllers, list | tuple):
+        raise TypeError(
+            f"controllers must be a name, a Controller or a list of them, got {controllers!r}"
+        )
+    out = tuple(controllers_mod.as_controller(c, "each of controllers") for c in controllers)
+    if not out:
+        raise ValueError("controllers must name at least one controller")
+    names = [c.name for c in out]
+    if len(set(names)) != len(names):
+        raise ValueError(f"controllers are given twice: {names}")
+    return out
+
+
+def base_gains_of(gains, ctrls) -> dict:
+    if gains is None:
+        gains = {}
+    elif not isinstance(gains, dict):
+        if len(ctrls) != 1:
+            raise ValueError("gains for several controllers: pass {controller name: gains}")
+        gains = {ctrls[0].name: gains}
+    unknown = sorted(set(gains) - {c.name for c in ctrls})
+    if unknown:
+        raise ValueError(f"gains given for controllers not swept: {unknown}")
+    out = {}
+    for c in ctrls:
+        g = gains.get(c.name, c.default_gains)
+        out[c.name] = c.validate(c.gains(**g) if isinstance(g, dict) else g)
+    return out
