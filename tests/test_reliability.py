@@ -400,8 +400,7 @@ def test_pso_on_nan_everywhere_warns_and_reports_inf():
             -np.ones(2),
             np.ones(2),
             key=jax.random.PRNGKey(0),
-            n_particles=3,
-            n_iterations=2,
+            swarm=pso.Swarm(n_particles=3, n_iterations=2),
         )
     assert res.best_fitness == np.inf
     with warnings.catch_warnings():
@@ -411,8 +410,7 @@ def test_pso_on_nan_everywhere_warns_and_reports_inf():
             -np.ones(2),
             np.ones(2),
             key=jax.random.PRNGKey(0),
-            n_particles=3,
-            n_iterations=2,
+            swarm=pso.Swarm(n_particles=3, n_iterations=2),
         )
 
 
