@@ -1,6 +1,7 @@
 """`jaxfinger tune`: tune a controller's gains by PSO (then optional gradient refinement).
 
     jaxfinger tune --controller ndo_nftsm [--plant finger] [--scenario gaussian_noise | --robust]
+                   [--robust-from ident/identified.json [--robust-draws 8]]
                    [--noise-seeds 8 | --single-seed] [--holdout-seeds 16] [--finalists 4]
                    [--particles 20] [--iterations 30] [--refine-steps 0] [--seed 0]
                    [--out DIR] [--resume] [--t-final 6]
@@ -8,7 +9,8 @@
 Robust by default: a noisy scenario is tuned over 8 noise seeds (common random numbers), and
 the result is reported on 16 held-out seeds never used in tuning (training and held-out cost,
 with its standard error, in the summary); `--single-seed` is the paper's one-realisation
-tuning.
+tuning. `--robust-from` tunes over plants drawn from an identification's covariance
+(`jf.identify.draw_plants`) instead of the inertia variants.
 
 Writes into `--out`:
 
@@ -131,15 +133,19 @@ def _parts(args):
     if args.robust:
         kinds = tuple(k.strip() for k in args.disturbances.split(",") if k.strip())
         inertia = floats(args.inertia, "inertia")
+        drawn = _drawn_plants(args, plant)
         scenario = tuning.robust_batch(
-            plant, args.noise_seeds, tuple(inertia), disturbances=kinds, seed=args.seed
-        )
+            plant, args.noise_seeds, tuple(inertia), disturbances=kinds, seed=args.seed,
+            plants=drawn,
+        )  # fmt: skip
         desc = {
             "robust": True,
             "noise_seeds": args.noise_seeds,
             "inertia": inertia,
             "disturbances": list(kinds),
         }
+        if drawn is not None:
+            desc.update(robust_from=os.path.abspath(args.robust_from), robust_draws=len(drawn))
         train = None  # the batch is its own training set
     else:
         name = args.scenario or "gaussian_noise"
@@ -181,6 +187,19 @@ def _parts(args):
         validation = 0
     seeds = Seeds(train=train, validation=validation, holdout=args.holdout_seeds)
     return problem, tuple(stages), seeds, desc
+
+
+def _drawn_plants(args, plant):
+    """`--robust-from`: `--robust-draws` plants drawn from the identification's covariance (their
+    free fields; every other field `plant`'s), or None."""
+    if getattr(args, "robust_from", None) is None:
+        return None
+    import jax
+
+    from ..identify import draws
+
+    key = jax.random.fold_in(jax.random.PRNGKey(args.seed), 1)
+    return draws.draw_plants(args.robust_from, key, args.robust_draws, plant=plant)
 
 
 def _run(args, out: str, parts, written: list[str]) -> int:

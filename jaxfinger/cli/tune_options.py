@@ -51,6 +51,21 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="tune over a robust batch (inertia x noise seeds [x disturbance kinds]) instead",
     )
     p.add_argument(
+        "--robust-from",
+        default=None,
+        metavar="FILE",
+        help="tune over plants drawn from the covariance of an identification (the "
+        "identified.json `jaxfinger identify` writes); implies --robust, with --inertia 1.0 "
+        "unless given",
+    )
+    p.add_argument(
+        "--robust-draws",
+        type=int,
+        default=None,
+        help="with --robust-from: plants drawn (key fold_in(PRNGKey(--seed), 1)), each with "
+        "--noise-seeds noise seeds (default 8)",
+    )
+    p.add_argument(
         "--noise-seeds",
         type=int,
         default=None,
@@ -209,6 +224,21 @@ def floats(text: str, what: str) -> list[float]:
     return values
 
 
+def _robust_from(args) -> None:
+    """Check `--robust-from` / `--robust-draws` (the file itself is read by `tune._parts`)."""
+    if args.robust_from is None:
+        if args.robust_draws is not None:
+            raise CLIError("--robust-draws needs --robust-from FILE (an identified.json)")
+        return
+    if args.scenario is not None:
+        raise CLIError("--scenario and --robust-from are mutually exclusive")
+    if args.robust_draws is None:
+        args.robust_draws = 8
+    if args.robust_draws < 1:
+        raise CLIError(f"--robust-draws must be >= 1, got {args.robust_draws}")
+    args.robust = True
+
+
 def validate(args) -> None:
     from .. import controllers
     from ..dynamics import plants
@@ -222,6 +252,7 @@ def validate(args) -> None:
     if not args.plant_file and args.plant not in valid_plants:
         raise CLIError(f"unknown plant {args.plant!r}; valid: {valid_plants}")
     plant, plant_name = plant_of(args)  # a bad --plant-file: one line, before any file
+    _robust_from(args)
     if args.robust and args.scenario is not None:
         raise CLIError("--scenario and --robust are mutually exclusive")
     if args.scenario is not None and args.scenario not in scenarios.PRESETS:
@@ -229,7 +260,8 @@ def validate(args) -> None:
     if not args.robust and (args.inertia is not None or args.disturbances is not None):
         given = "--inertia" if args.inertia is not None else "--disturbances"
         raise CLIError(f"{given} shapes the --robust batch; add --robust (or leave it out)")
-    args.inertia = "0.8,1.0,1.2" if args.inertia is None else args.inertia
+    if args.inertia is None:
+        args.inertia = "1.0" if args.robust_from else "0.8,1.0,1.2"
     args.disturbances = "noise" if args.disturbances is None else args.disturbances
     if args.single_seed and args.validation_seeds not in (None, 0):
         raise CLIError(

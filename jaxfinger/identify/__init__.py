@@ -9,7 +9,8 @@ One concept per module: `recording` (the data and its files), `response` (the op
 simulation of a recording), `parameters` (the free fields, their transforms, the initial
 states), `lm` (Levenberg–Marquardt), `solver` (`Solver`: the Jacobian, LM rules, progress),
 `uncertainty` (covariance, identifiability), `fit` (`identify`), `result` (`Identification`
-and its files), `excitation` (a multisine to record).
+and its files), `excitation` (a multisine to record), `draws` (plants drawn from the fit's
+covariance, for robust tuning).
 
 `jf.identify` is this module and is also callable: `jf.identify(plant, recordings, ...)` is
 `jf.identify.identify(...)` (the public contract names both the function and the module's
@@ -21,6 +22,7 @@ from __future__ import annotations
 import sys
 import types
 
+from .draws import draw_plants
 from .excitation import excitation, multisine
 from .fit import identify
 from .lm import Options
@@ -35,6 +37,7 @@ __all__ = [
     "Recording",
     "Solver",
     "angles",
+    "draw_plants",
     "excitation",
     "identify",
     "load",

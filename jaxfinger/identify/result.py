@@ -8,7 +8,8 @@
 
 `identified.json`: `{"plant", "free", "parameters": {name: {"value", "std", "ci95", "start"}},
 "fit": {"rms", "noise", "validation_rms", "condition", "rank", "not_identifiable"},
-"correlation", "labels", "converged", "iterations", "message", "wall_time_s", "substeps"}` with
+"correlation", "covariance" (of the free entries of `z`: log values of positive fields, the
+values of signed ones; what `draw_plants` samples), "labels", "converged", "iterations", "message", "wall_time_s", "substeps"}` with
 one value per joint; `plant.json` is the whole identified plant (`jf.plants.load` reads it).
 """
 
@@ -155,6 +156,7 @@ class Identification:
             },
             "labels": list(self.labels),
             "correlation": self.correlation,
+            "covariance": self.covariance[: len(self.labels), : len(self.labels)],
             "initial_states": list(self.initial_states),
             "converged": self.converged,
             "iterations": self.iterations,

@@ -52,8 +52,10 @@ def robust_batch(
     step_value: float | None = None,
     sine_amplitude: float = 0.05,
     initial_error: float = 0.0,
+    plants: Sequence[Plant] | None = None,
 ) -> ScenarioBatch:
-    """The standard robust-tuning batch: the product of inertias, stiffnesses, kinds and seeds.
+    """The standard robust-tuning batch: the product of plants, inertias, stiffnesses, kinds and
+    seeds.
 
     Every scenario tracks `sin(t)` under the Table 3 Gaussian torque noise (variance `variance`
     N^2 m^2 held `hold` s) plus, by kind: `"noise"` nothing else, `"step"` a constant
@@ -72,10 +74,13 @@ def robust_batch(
       step_value: N m, the `"step"` kind's constant.
       sine_amplitude: N m, the `"sine"` kind's amplitude.
       initial_error: rad, `e(0)` of every scenario (0: start on the reference, as Table 3).
+      plants: true plants, each scaled by every inertia and stiffness (default `(plant,)`), e.g.
+        `jf.identify.draw_plants(ident, key, n)`: plants drawn from an identification's
+        uncertainty. `plant` stays the controllers' nominal model.
 
     Returns:
-      A `ScenarioBatch` of `len(inertia) * len(tendon_stiffness) * len(disturbances) *
-      n_noise_seeds` scenarios, ordered with the seed varying fastest.
+      A `ScenarioBatch` of `len(plants) * len(inertia) * len(tendon_stiffness) *
+      len(disturbances) * n_noise_seeds` scenarios, ordered with the seed varying fastest.
     """
     if not (isinstance(n_noise_seeds, int) and n_noise_seeds >= 1):
         raise ValueError(f"n_noise_seeds must be an integer >= 1, got {n_noise_seeds!r}")
@@ -92,10 +97,13 @@ def robust_batch(
         "step": scenarios.constant(step_value),
         "sine": scenarios.sinusoid(sine_amplitude),
     }
+    plants = (plant,) if plants is None else tuple(plants)
+    if not plants:
+        raise ValueError("plants must be None or a non-empty list of plants")
     plant_list, scenario_list = [], []
-    for j_scale in inertia:
+    for base, j_scale in ((b, j) for b in plants for j in inertia):
         for k_scale in tendon_stiffness:
-            true_plant = plant._replace(tendon_stiffness=plant.tendon_stiffness * float(k_scale))
+            true_plant = base._replace(tendon_stiffness=base.tendon_stiffness * float(k_scale))
             for kind in disturbances:
                 dist = scenarios.combine(noise, extra[kind])
                 for i in range(n_noise_seeds):
