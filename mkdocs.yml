@@ -85,6 +85,7 @@ nav:
       - PSO tuning: notebooks/01_pso_tuning.ipynb
       - Gradient refinement: notebooks/02_gradient_refinement.ipynb
       - Sweeps: notebooks/03_sweeps.ipynb
+      - Identification: notebooks/04_identification.ipynb
   - API reference:
       - api/index.md
       - jaxfinger.dynamics: api/dynamics.md

@@ -10,7 +10,7 @@ simulation of a recording), `parameters` (the free fields, their transforms, the
 states), `lm` (Levenberg–Marquardt), `solver` (`Solver`: the Jacobian, LM rules, progress),
 `uncertainty` (covariance, identifiability), `fit` (`identify`), `result` (`Identification`
 and its files), `excitation` (a multisine to record), `draws` (plants drawn from the fit's
-covariance, for robust tuning).
+covariance, for robust tuning), `mujoco_recording` (a recording simulated by MuJoCo).
 
 `jf.identify` is this module and is also callable: `jf.identify(plant, recordings, ...)` is
 `jf.identify.identify(...)` (the public contract names both the function and the module's
@@ -26,6 +26,7 @@ from .draws import draw_plants
 from .excitation import excitation, multisine
 from .fit import identify
 from .lm import Options
+from .mujoco_recording import mujoco_recording
 from .recording import Recording, load
 from .response import angles
 from .result import Identification
@@ -42,6 +43,7 @@ __all__ = [
     "identify",
     "load",
     "multisine",
+    "mujoco_recording",
 ]
 
 

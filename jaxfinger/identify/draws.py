@@ -140,9 +140,7 @@ def draw_plants(ident, key, n: int, plant=None) -> tuple:
         path = models.field_path(plant, name)
         width = int(np.size(parameters.get_field(plant, path)))
         if size not in (1, width):
-            raise ValueError(
-                f"{where}: {name} has {size} identified values, the plant has {width}"
-            )
+            raise ValueError(f"{where}: {name} has {size} identified values, the plant has {width}")
         lay_blocks.append(parameters.Block(name, path, size, width, name not in parameters.SIGNED))
     n_joints = models.n_joints(plant)
     lay = parameters.Layout(tuple(lay_blocks), n_joints, n_joints, 0, False)
@@ -156,4 +154,3 @@ def draw_plants(ident, key, n: int, plant=None) -> tuple:
         drawn, _ = parameters.apply(plant, lay, jnp.asarray(z))
         out.append(drawn)
     return tuple(out)
-

@@ -9,7 +9,8 @@
 `identified.json`: `{"plant", "free", "parameters": {name: {"value", "std", "ci95", "start"}},
 "fit": {"rms", "noise", "validation_rms", "condition", "rank", "not_identifiable"},
 "correlation", "covariance" (of the free entries of `z`: log values of positive fields, the
-values of signed ones; what `draw_plants` samples), "labels", "converged", "iterations", "message", "wall_time_s", "substeps"}` with
+values of signed ones; what `draw_plants` samples), "labels", "converged", "iterations",
+"message", "wall_time_s", "substeps"}` with
 one value per joint; `plant.json` is the whole identified plant (`jf.plants.load` reads it).
 """
 

@@ -1,0 +1,118 @@
+"""Independent data: recordings simulated by MuJoCo, identified by `jf.identify`.
+
+The "true" finger is the preset with the perturbed parameters of
+`benchmarks/identification.py` (tendon stiffness x1.3, tendon damping x0.7, link damping x1.2,
+motor damping x0.8), exported by `jf.plants.to_mjcf` and simulated by MuJoCo
+(`jf.identify.mujoco_recording`) under `jf.identify.excitation`'s multisine (designed on the
+nominal preset), `q` and `theta` at 1 kHz with 1e-4 rad noise (`PRNGKey(0)`). `jf.identify`
+fits the four fields from the nominal preset, with jaxfinger's own RK4 and substeps. Cases:
+MuJoCo's RK4 at 1e-5 s (the exported model), and MuJoCo's `implicitfast` and `Euler` at
+`--coarse` s (its usual integrators, damping implicit; a different discretisation of the same
+equations). Per case and parameter: the MJCF's value, the identified one, its standard error,
+the error in standard errors and relative, and the residual RMS against the noise.
+
+    python benchmarks/identify_mujoco.py [--plant finger] [--t-final 1] [--coarse 1e-4]
+        [--out docs/benchmarks/identify_mujoco.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import jaxfinger as jf  # noqa: E402
+from jaxfinger.io import provenance  # noqa: E402
+
+FACTORS = {
+    "tendon_stiffness": 1.3,
+    "tendon_damping": 0.7,
+    "link_damping": 1.2,
+    "motor_damping": 0.8,
+}
+FREE = tuple(FACTORS)
+NOISE = 1e-4
+
+
+def case(nominal, true, t, tau, integrator: str, timestep: float) -> dict:
+    t0 = time.perf_counter()
+    rec = jf.identify.mujoco_recording(
+        true, t, tau, timestep=timestep, integrator=integrator, noise=NOISE,
+        key=jax.random.PRNGKey(0),
+    )  # fmt: skip
+    sim_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ident = jf.identify(nominal, [rec], free=FREE)
+    fit_s = time.perf_counter() - t0
+    params = {}
+    for k in FREE:
+        truth = np.asarray(getattr(true, k))
+        params[k] = {
+            "mjcf": truth.tolist(),
+            "nominal_start": np.asarray(getattr(nominal, k)).tolist(),
+            "identified": ident.values[k].tolist(),
+            "std": ident.std[k].tolist(),
+            "error_in_std": ((ident.values[k] - truth) / ident.std[k]).tolist(),
+            "relative_error": (ident.values[k] / truth - 1).tolist(),
+        }
+    z = [abs(v) for p in params.values() for v in p["error_in_std"]]
+    rel = [abs(v) for p in params.values() for v in p["relative_error"]]
+    out = {
+        "integrator": integrator,
+        "timestep_s": timestep,
+        "converged": ident.converged,
+        "iterations": ident.iterations,
+        "rms": ident.rms,
+        "noise": NOISE,
+        "max_abs_error_in_std": float(max(z)),
+        "max_relative_error": float(max(rel)),
+        "within_3_std": bool(max(z) < 3),
+        "mujoco_s": sim_s,
+        "fit_s_with_compilation": fit_s,
+        "parameters": params,
+    }
+    print(integrator, timestep, json.dumps({k: out[k] for k in (
+        "max_abs_error_in_std", "max_relative_error", "rms")}), flush=True)  # fmt: skip
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--plant", default="finger")
+    p.add_argument("--t-final", type=float, default=1.0, help="record length, s")
+    p.add_argument("--coarse", type=float, default=1e-4, help="MuJoCo step of the coarse cases")
+    p.add_argument("--out", default="docs/benchmarks/identify_mujoco.json")
+    args = p.parse_args(argv)
+    import mujoco
+
+    nominal = jf.plants.get(args.plant)
+    true = nominal._replace(**{k: getattr(nominal, k) * v for k, v in FACTORS.items()})
+    t, tau = jf.identify.excitation(nominal, t_final=args.t_final)
+    cases = [case(nominal, true, t, tau, "RK4", 1e-5)]
+    for integrator in ("implicitfast", "Euler"):
+        cases.append(case(nominal, true, t, tau, integrator, args.coarse))
+    record = {
+        "plant": args.plant,
+        "factors": FACTORS,
+        "t_final_s": args.t_final,
+        "dt_s": 1e-3,
+        "substeps_of_the_fit": int(jf.stability.recommended_substeps(true, 1e-3, "rk4", False)),
+        "mujoco_version": mujoco.__version__,
+        "cases": cases,
+        "environment": provenance.environment(),
+    }
+    given = sys.argv[1:] if argv is None else list(argv)
+    record["command"] = ["python", "benchmarks/identify_mujoco.py", *given]
+    provenance.atomic_write_json(args.out, record)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
