@@ -16,24 +16,25 @@ from jaxfinger.identify import response
 from jaxfinger.io import provenance
 from jaxfinger.optim import tuning
 
-# A record as `identified.json` holds it: finger3's tendon stiffness per joint (log, with a
-# wide 30 % spread so that a Gaussian on the value itself would go negative) and a shared
-# spring rest angle (signed), correlated; and a torque offset (not a plant field).
-LABELS = ["tendon_stiffness[0]", "tendon_stiffness[1]", "tendon_stiffness[2]", "spring_rest",
+# A record as `identified.json` holds it: finger3's tendon stiffness per joint (log, joint 0
+# with a 50 % spread: a Gaussian on the value itself would go negative in ~2 % of the draws)
+# and a shared upper joint limit (signed; it leaves the plant's modes alone), correlated; and
+# a torque offset (not a plant field, marginalised out).
+LABELS = ["tendon_stiffness[0]", "tendon_stiffness[1]", "tendon_stiffness[2]", "q_max",
           "torque_offset[0]", "torque_offset[1]", "torque_offset[2]"]  # fmt: skip
-STD = np.array([0.3, 0.2, 0.1, 0.05, 1e-3, 1e-3, 1e-3])
+STD = np.array([0.5, 0.2, 0.1, 0.05, 1e-3, 1e-3, 1e-3])
 CORR = np.eye(7)
 CORR[0, 1] = CORR[1, 0] = 0.6
 CORR[0, 3] = CORR[3, 0] = -0.5
 COV = CORR * np.outer(STD, STD)
-VALUES = {"tendon_stiffness": [4.0, 5.0, 6.0], "spring_rest": [0.2, 0.2, 0.2],
+VALUES = {"tendon_stiffness": [4.0, 5.0, 6.0], "q_max": [1.5, 1.5, 1.5],
           "torque_offset": [0.01, 0.0, -0.01]}  # fmt: skip
 
 
 def _record(cov=COV):
     return {
         "plant": "finger3",
-        "free": ["tendon_stiffness", "spring_rest", "torque_offset"],
+        "free": ["tendon_stiffness", "q_max", "torque_offset"],
         "labels": LABELS,
         "parameters": {k: {"value": v} for k, v in VALUES.items()},
         "covariance": cov,
@@ -42,10 +43,7 @@ def _record(cov=COV):
 
 def _z(plants):
     return np.array(
-        [
-            np.r_[np.log(np.asarray(p.tendon_stiffness)), np.asarray(p.spring_rest)[:1]]
-            for p in plants
-        ]
+        [np.r_[np.log(np.asarray(p.tendon_stiffness)), np.asarray(p.q_max)[:1]] for p in plants]
     )
 
 
@@ -56,12 +54,13 @@ def test_draws_have_the_fitted_mean_and_covariance_and_stay_positive():
     assert len(draws) == n and all(type(d) is type(plant) for d in draws)
     ks = np.array([np.asarray(d.tendon_stiffness) for d in draws])
     assert np.all(ks > 0)
-    rest = np.array([np.asarray(d.spring_rest) for d in draws])
+    rest = np.array([np.asarray(d.q_max) for d in draws])
     assert np.all(rest == rest[:, :1])  # one shared value per draw
     z = _z(draws)
-    mean = np.r_[np.log(VALUES["tendon_stiffness"]), 0.2]
-    # Mean within 4 standard errors of the mean; covariance within 25 % (sampling error of a
-    # variance from 400 draws is ~7 %); a missing square root or transpose fails both.
+    mean = np.r_[np.log(VALUES["tendon_stiffness"]), 1.5]
+    # Mean within 4 standard errors of the mean; standard deviations within 15 % (the sampling
+    # error from 400 draws is ~3.5 %), correlations within 0.12 (~0.04): a missing square root
+    # or transpose of the covariance's root fails them.
     assert np.all(np.abs(z.mean(0) - mean) < 4 * STD[:4] / np.sqrt(n)), z.mean(0) - mean
     sample = np.cov(z.T)
     np.testing.assert_allclose(np.sqrt(np.diag(sample)), STD[:4], rtol=0.15)
@@ -105,27 +104,43 @@ def test_a_robust_batch_over_drawn_plants():
         np.testing.assert_array_equal(x, y)
 
 
+def _finger_record():
+    """A one-joint record for `finger` (the command-line tests: the cheapest plant to tune)."""
+    return {
+        "plant": "finger",
+        "free": ["tendon_stiffness", "tendon_damping"],
+        "labels": ["tendon_stiffness", "tendon_damping"],
+        "parameters": {"tendon_stiffness": {"value": [5.0]}, "tendon_damping": {"value": [0.01]}},
+        "covariance": [[0.04, 0.01], [0.01, 0.09]],
+    }
+
+
 @pytest.fixture
 def ident_dir(tmp_path):
-    """An identified.json (the record above) and the plant.json beside it."""
+    """An identified.json (a one-joint record) and the plant.json beside it."""
     folder = tmp_path / "ident"
     folder.mkdir()
-    provenance.atomic_write_json(folder / "identified.json", _record())
-    jf.plants.save(jf.plants.finger3(), folder / "plant.json", name="finger3 (identified)")
+    provenance.atomic_write_json(folder / "identified.json", _finger_record())
+    jf.plants.save(jf.plants.finger(), folder / "plant.json", name="finger (identified)")
     return folder
 
 
+@pytest.mark.slow
 def test_tune_robust_from_an_identification(ident_dir, tmp_path, capsys):
     out = tmp_path / "tuned"
     argv = ["tune", "--controller", "ndo_pid", "--plant-file", str(ident_dir / "plant.json"),
             "--robust-from", str(ident_dir / "identified.json"), "--robust-draws", "2",
             "--noise-seeds", "1", "--particles", "3", "--iterations", "1", "--finalists", "0",
-            "--holdout-seeds", "2", "--t-final", "0.1", "--quiet", "--out", str(out)]  # fmt: skip
+            "--holdout-seeds", "0", "--t-final", "0.1", "--quiet", "--out", str(out)]  # fmt: skip
     assert cli.main(argv) == 0, capsys.readouterr().err
     prov = json.loads((out / "tune_provenance.json").read_text())
     text = json.dumps(prov)
     assert '"robust_draws": 2' in text and '"training_scenarios": 2' in text
     assert (out / "best_gains.json").exists()
+    # The batch is the two plants the same key draws, each under noise seed 0.
+    key = jax.random.fold_in(jax.random.PRNGKey(0), 1)
+    draws = jf.identify.draw_plants(ident_dir / "identified.json", key, 2)
+    assert float(draws[0].tendon_stiffness[0]) != float(draws[1].tendon_stiffness[0])
 
 
 @pytest.mark.parametrize(
@@ -139,8 +154,7 @@ def test_tune_robust_from_an_identification(ident_dir, tmp_path, capsys):
 )
 def test_bad_robust_from_input_is_one_line_exit_2(ident_dir, tmp_path, capsys, extra, needle):
     nocov = tmp_path / "nocov.json"
-    nocov.write_text(json.dumps({k: v for k, v in _record().items() if k != "covariance"},
-                                default=lambda a: a.tolist()))  # fmt: skip
+    nocov.write_text(json.dumps({k: v for k, v in _finger_record().items() if k != "covariance"}))
     paths = {"NOCOV": str(nocov), "MISSING": str(tmp_path / "missing.json"),
              "OK": str(ident_dir / "identified.json")}  # fmt: skip
     extra = [paths.get(a, a) for a in extra]

@@ -10,8 +10,8 @@ optionally `theta_0..`, `qd_0..`). Writes into `--out` (default `ident/`):
 
 - `identified.json`: the free parameters (value, standard error, 95 % interval, start, one per
   joint), the fit (residual RMS per signal, the noise level estimated from the data, the RMS on
-  `--validation` recordings, condition and rank), the correlation matrix, convergence and the
-  provenance;
+  `--validation` recordings, condition and rank), the correlation and covariance matrices
+  (`tune --robust-from` draws plants from the covariance), convergence and the provenance;
 - `plant.json`: the whole identified plant (`jf.plants.load`, `--plant-file` here);
 - `summary.md`: the table of the parameters and the fit, in words;
 - `fit.png`: measured against identified angles, with the residuals;

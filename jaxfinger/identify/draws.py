@@ -103,6 +103,14 @@ def distribution(ident) -> tuple[tuple, np.ndarray, np.ndarray]:
     return tuple(blocks), np.concatenate(means) if means else np.zeros(0), cov
 
 
+def _set(plant, path: str, value):
+    """`plant` with the leaf at the dotted `path` replaced by `value`."""
+    head, _, rest = path.partition(".")
+    if not rest:
+        return plant._replace(**{head: value})
+    return plant._replace(**{head: _set(getattr(plant, head), rest, value)})
+
+
 def _default_plant(ident, where: str):
     if hasattr(ident, "plant") and models.is_plant(ident.plant):
         return ident.plant
@@ -142,8 +150,6 @@ def draw_plants(ident, key, n: int, plant=None) -> tuple:
         if size not in (1, width):
             raise ValueError(f"{where}: {name} has {size} identified values, the plant has {width}")
         lay_blocks.append(parameters.Block(name, path, size, width, name not in parameters.SIGNED))
-    n_joints = models.n_joints(plant)
-    lay = parameters.Layout(tuple(lay_blocks), n_joints, n_joints, 0, False)
     w, v = np.linalg.eigh(0.5 * (cov + cov.T)) if cov.size else (np.zeros(0), np.zeros((0, 0)))
     root = v * np.sqrt(np.clip(w, 0.0, None))  # Cov = root root^T
     with jax.enable_x64(True):  # the same draws in float32 and float64 sessions
@@ -151,6 +157,12 @@ def draw_plants(ident, key, n: int, plant=None) -> tuple:
     zs = mean[None, :] + eps @ root.T
     out = []
     for z in zs:
-        drawn, _ = parameters.apply(plant, lay, jnp.asarray(z))
+        drawn, i = plant, 0
+        for b in lay_blocks:
+            value = np.exp(z[i : i + b.size]) if b.log else z[i : i + b.size]
+            leaf = parameters.get_field(plant, b.path)
+            value = np.broadcast_to(value, (b.width,)).reshape(np.shape(leaf))
+            drawn = _set(drawn, b.path, jnp.asarray(value, jnp.result_type(leaf)))
+            i += b.size
         out.append(drawn)
     return tuple(out)
