@@ -36,6 +36,10 @@ plugins:
       handlers:
         python:
           options:
+            # fields and constants documented by a comment (`q: jax.Array  # (N, n) rad`)
+            # show that comment
+            extensions:
+              - docs/griffe_comments.py
             docstring_style: google
             docstring_options:
               # `Args:` entries carry shapes and units in prose, not types; several

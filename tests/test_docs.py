@@ -11,6 +11,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -83,6 +84,9 @@ def test_readme_is_short_and_keeps_what_ci_runs():
     assert len(text.splitlines()) <= 200
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     assert '-e ".[dev]"' in ci and 'pip install -e ".[dev]"' in text
+    # the dev extra brings the docs extra, so CI builds the site (test_the_site_builds_strictly)
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert "jaxfinger[docs]" in extras["optional-dependencies"]["dev"]
     assert "python -m pytest -q" in ci and "python -m pytest -q" in text
     assert 'python -m pytest -q -m "not slow"' in text
 
@@ -225,9 +229,9 @@ def test_relative_links_between_pages_point_to_files_that_exist():
 
 @pytest.mark.slow
 def test_the_site_builds_strictly(tmp_path):
-    pytest.importorskip("mkdocs")
-    pytest.importorskip("mkdocstrings")
-    pytest.importorskip("mkdocs_jupyter")
+    # not skipped when they are missing: the dev extra, which CI installs, brings the docs extra
+    for module in ("mkdocs", "mkdocstrings", "mkdocs_jupyter", "material"):
+        assert importlib.util.find_spec(module), f'{module} missing: pip install -e ".[dev]"'
     proc = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path)],
         cwd=ROOT,
@@ -237,5 +241,34 @@ def test_the_site_builds_strictly(tmp_path):
         env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
     )
     assert proc.returncode == 0, proc.stderr[-4000:]
+    warnings = [line for line in proc.stderr.splitlines() if line.startswith("WARNING")]
+    assert not warnings, warnings
     assert (tmp_path / "api" / "sim" / "index.html").exists()
-    assert (tmp_path / "notebooks" / "00_quickstart" / "index.html").exists()
+    # the notebooks are rendered with their stored outputs, figures included
+    for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        page = (tmp_path / "notebooks" / path.stem / "index.html").read_text(encoding="utf-8")
+        assert "run time" in page, path.name
+        if path.name == "00_quickstart.ipynb":
+            assert page.count("data:image/png;base64,") >= 3
+
+
+def test_the_api_pages_show_examples_as_code_and_sphinx_roles_as_names():
+    """docs/griffe_comments.py, which mkdocs.yml loads: flush usage examples become code blocks,
+    Sphinx roles code spans, prose stays prose."""
+    pytest.importorskip("griffe")
+    spec = importlib.util.spec_from_file_location("griffe_comments", DOCS / "griffe_comments.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    fence = module.fence_examples
+    text = "Title.\n\njaxfinger simulate --list\njaxfinger tune --out DIR\n\nSee :func:`~a.b.load`."
+    assert fence(text) == (
+        "Title.\n\n```bash\njaxfinger simulate --list\njaxfinger tune --out DIR\n```\n\nSee `load`."
+    )
+    code = 'ctrl = jf.controllers.get("ndo_pid")  # the PID\nres.gains'
+    assert fence(code) == f"```python\n{code}\n```"
+    prose = "With z = exp(j w T) (T the control period):\n\nz = log(value)\n\nArgs:\n    x: (n,) m."
+    assert fence(prose) == prose
+    assert module._trailing_comment('    q: jax.Array  # (N, n) rad, "#" in strings kept') == (
+        '(N, n) rad, "#" in strings kept'
+    )
+    assert module._trailing_comment('    label: str = "a # b"') is None
