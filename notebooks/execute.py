@@ -63,26 +63,24 @@ def run_info_text(seconds: float, cpu: float, quick: bool, *, load, commit: str,
     )
 
 
-def set_run_info(nb, text: str) -> None:
+def set_run_info(nb: dict, text: str) -> None:
     """Puts `text` into the notebook's run-info cell, creating it after the first cell."""
-    import nbformat
-
-    for cell in nb.cells:
+    for cell in nb["cells"]:
         if TAG in cell.get("metadata", {}).get("tags", []):
-            cell.source = text
+            cell["source"] = text
             return
-    cell = nbformat.v4.new_markdown_cell(text, metadata={"tags": [TAG]})
-    if "id" in cell:
+    cell = {"cell_type": "markdown", "metadata": {"tags": [TAG]}, "source": text}
+    if (nb.get("nbformat"), nb.get("nbformat_minor", 0)) >= (4, 5):
         cell["id"] = TAG  # a fixed id: reruns change only the text
-    nb.cells.insert(1 if nb.cells else 0, cell)
+    nb["cells"].insert(1 if nb["cells"] else 0, cell)
 
 
-def clean_outputs(nb) -> None:
+def clean_outputs(nb: dict) -> None:
     """Drops what changes on every run without saying anything: execution timestamps, and the
     superseded states of lines rewritten in place (`\\r`); merges consecutive stream outputs."""
-    for cell in nb.cells:
+    for cell in nb["cells"]:
         cell.get("metadata", {}).pop("execution", None)
-        if cell.cell_type != "code":
+        if cell["cell_type"] != "code":
             continue
         merged = []
         for out in cell.get("outputs", []):
@@ -140,7 +138,7 @@ def execute(path: Path, quick: bool, timeout: int) -> float:
     clean_outputs(nb)
     info = run_info_text(seconds, cpu, quick, load=load, commit=_commit(), date=date)
     set_run_info(nb, info)
-    text = nbformat.writes(nb) + "\n"
+    text = nbformat.writes(nbformat.from_dict(nb)) + "\n"
     if len(text.encode()) > MAX_BYTES:
         raise RuntimeError(f"{path.name}: {len(text.encode())} bytes stored, over {MAX_BYTES}")
     files.atomic_write_text(path, text)

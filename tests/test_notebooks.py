@@ -86,20 +86,21 @@ def _execute_module():
 
 
 def test_the_execute_script_keeps_one_run_info_cell_and_clean_streams():
-    nbformat = pytest.importorskip("nbformat")
     ex = _execute_module()
-    nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_markdown_cell("# title"), nbformat.v4.new_code_cell("x")]
-    nb.cells[1].outputs = [
-        nbformat.v4.new_output("stream", name="stderr", text="PSO 1/3\rPSO 2/3"),
-        nbformat.v4.new_output("stream", name="stderr", text="\rPSO 3/3\nphase\n"),
+    code = {"cell_type": "code", "metadata": {}, "source": "x", "execution_count": 1}
+    code["metadata"]["execution"] = {"iopub.status.busy": "2026-01-01T00:00:00"}
+    code["outputs"] = [
+        {"output_type": "stream", "name": "stderr", "text": "PSO 1/3\rPSO 2/3"},
+        {"output_type": "stream", "name": "stderr", "text": "\rPSO 3/3\nphase\n"},
+        {"output_type": "stream", "name": "stdout", "text": "a\n"},
     ]
-    nb.cells[1].metadata["execution"] = {"iopub.status.busy": "2026-01-01T00:00:00"}
+    title = {"cell_type": "markdown", "metadata": {}, "source": "# title"}
+    nb = {"nbformat": 4, "nbformat_minor": 5, "metadata": {}, "cells": [title, code]}
     ex.set_run_info(nb, "first")
     ex.set_run_info(nb, "second")
     ex.clean_outputs(nb)
-    tagged = [c for c in nb.cells if "run-info" in c.metadata.get("tags", [])]
-    assert [c.source for c in tagged] == ["second"] and nb.cells[1] is tagged[0]
-    assert [o.text for o in nb.cells[2].outputs] == ["PSO 3/3\nphase\n"]
-    assert "execution" not in nb.cells[2].metadata
-    nbformat.validate(nb)
+    tagged = [c for c in nb["cells"] if "run-info" in c["metadata"].get("tags", [])]
+    assert [c["source"] for c in tagged] == ["second"] and nb["cells"][1] is tagged[0]
+    assert tagged[0]["id"] == "run-info"
+    assert [o["text"] for o in nb["cells"][2]["outputs"]] == ["PSO 3/3\nphase\n", "a\n"]
+    assert "execution" not in nb["cells"][2]["metadata"]
