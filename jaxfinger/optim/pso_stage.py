@@ -9,9 +9,8 @@ import numpy as np
 
 from . import pso as pso_lib
 from .fitness import Evaluator
-from .loop_control import LoopControl
 from .space import from_gains, to_gains, to_user
-from .stage_base import StageContext, StageReport, check_count, key_list, sort_key
+from .stage_base import StageContext, StageReport, check_count, key_list, loop_control, sort_key
 
 __all__ = ["DEFAULT_FINALISTS", "DEFAULT_PSO_PARAMS", "PSO"]
 
@@ -81,7 +80,6 @@ class PSO:
     def run(self, ctx: StageContext, start) -> StageReport:
         space, run = ctx.space, ctx.run
         callback = None if run.callback is None else (lambda it, s, row: run.callback("pso", it))
-        path = run.checkpoint_path("pso")
         res = pso_lib.minimize(
             None,
             np.asarray(space.lower),
@@ -92,14 +90,7 @@ class PSO:
             scale=np.asarray(space.log, dtype=bool),
             x0=self.x_start(space, start),
             evaluate=ctx.swarm,
-            run=LoopControl(
-                progress=run.show_progress,
-                callback=callback,
-                checkpoint=path,
-                every=run.every if path is not None else None,
-                resume=run.resume,
-                fingerprint=ctx.fingerprint(self.name),
-            ),
+            run=loop_control(ctx, self.name, callback),
         )
         gains_pso = to_gains(space, jnp.asarray(np.asarray(res.best_position)), start)
         gains, selected, finalists = gains_pso, "pso", ()

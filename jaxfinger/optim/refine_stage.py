@@ -14,10 +14,9 @@ import numpy as np
 
 from . import holdout as holdout_lib
 from .fitness import Evaluator
-from .loop_control import LoopControl
 from .refine_gradients import GRADIENTS, Auto, Autodiff, Smoothed, as_gradient
 from .space import to_gains
-from .stage_base import StageContext, StageReport, check_count, key_list
+from .stage_base import StageContext, StageReport, check_count, key_list, loop_control
 
 __all__ = [
     "Auto",
@@ -141,7 +140,6 @@ class Refine:
         run.phase("tune: refinement (compiling the gradient; choosing the gradient estimate)")
         callback = None if run.callback is None else (lambda k, info: run.callback("refine", k))
         judge = ctx.training if ctx.validation is None else ctx.validation
-        path = run.checkpoint_path("refine")
         res = refine_lib.refine(
             _gains_cost(ctx.training.fitness),
             start,
@@ -156,14 +154,7 @@ class Refine:
             stepping=refine_lib.Stepping(self._optimizer, self._learning_rate, self.box),
             gradient=g,
             smoothing=self.smoothing,
-            run=LoopControl(
-                progress=run.show_progress,
-                callback=callback,
-                checkpoint=path,
-                every=run.every if path is not None else None,
-                resume=run.resume,
-                fingerprint=ctx.fingerprint(self.name),
-            ),
+            run=loop_control(ctx, self.name, callback),
         )
         return StageReport(
             name=self.name,

@@ -15,6 +15,7 @@ import numpy as np
 from ..io import progress as progress_lib
 from . import driver
 from .fitness import Evaluator
+from .loop_control import LoopControl
 from .space import from_gains, on_faces, to_gains
 
 __all__ = ["StageContext", "StageReport", "check_count", "key_list", "run_stage", "sort_key"]
@@ -82,6 +83,21 @@ def sort_key(cost: float) -> float:
 def check_count(stage: str, name: str, value, minimum: int = 1) -> None:
     if isinstance(value, bool) or not (isinstance(value, int | np.integer) and value >= minimum):
         raise ValueError(f"{stage}: {name} must be an integer >= {minimum}, got {value!r}")
+
+
+def loop_control(ctx: StageContext, stage: str, callback) -> LoopControl:
+    """The loop settings of one stage's run: the tune call's progress, its checkpoint for
+    `stage` (saved every `run.every` steps, resumed if asked) and `callback`."""
+    run = ctx.run
+    path = run.checkpoint_path(stage)
+    return LoopControl(
+        progress=run.show_progress,
+        callback=callback,
+        checkpoint=path,
+        every=run.every if path is not None else None,
+        resume=run.resume,
+        fingerprint=ctx.fingerprint(stage),
+    )
 
 
 def run_stage(stage, ctx: StageContext, start) -> StageReport:
