@@ -116,6 +116,53 @@ def test_a_changed_benchmark_changes_the_readme(tmp_path):
     assert "in 99.9 min" in render.render(tmp_path)
 
 
+def _pages_module():
+    spec = importlib.util.spec_from_file_location("render_pages", DOCS / "render_pages.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_guides_figures_are_what_the_data_render_now():
+    stale = [p.name for p, text in _pages_module().render(ROOT).items() if p.read_text() != text]
+    assert not stale, f"stale figures in {stale}: run python docs/render_pages.py"
+
+
+def _copy_data(tmp_path):
+    for sub in ("benchmarks", "results", "sweeps"):
+        shutil.copytree(DOCS / sub, tmp_path / "docs" / sub)
+    for page in DOCS.glob("*.md"):
+        shutil.copy(page, tmp_path / "docs" / page.name)
+
+
+def test_a_guide_figure_with_no_data_or_data_with_no_figure_is_an_error(tmp_path):
+    render = _pages_module()
+    _copy_data(tmp_path)
+    page = tmp_path / "docs" / "sweeps.md"
+    text = page.read_text()
+    page.write_text(text + "\n<!--n:no.such_number-->1<!--/n-->\n")
+    with pytest.raises(KeyError, match="no.such_number"):
+        render.render(tmp_path)
+    page.write_text(re.sub(r"<!--n:sweep\.sweep_s-->(.*?)<!--/n-->", r"\1", text))
+    with pytest.raises(KeyError, match="sweep.sweep_s"):
+        render.render(tmp_path)
+
+
+def test_a_changed_benchmark_changes_the_guide(tmp_path):
+    import json
+
+    render = _pages_module()
+    _copy_data(tmp_path)
+    path = tmp_path / "docs" / "benchmarks" / "sweep.json"
+    data = json.loads(path.read_text())
+    data["sweep_vs_engine"]["sweep_s"] = 9.876
+    data["sweep_vs_engine"]["sweep_over_bare"] = 5.25
+    path.write_text(json.dumps(data))
+    page = render.render(tmp_path)[tmp_path / "docs" / "sweeps.md"]
+    assert "`jf.sweep` <!--n:sweep.sweep_s-->9.88<!--/n--> s" in page
+    assert "<!--n:sweep.met_over_bare-->no<!--/n-->" in page
+
+
 # --- the API reference -----------------------------------------------------------------------
 
 

@@ -1,0 +1,172 @@
+"""Fill the measured figures of the guides (docs/*.md) from committed data.
+
+    python docs/render_pages.py          # rewrite the marked figures in docs/*.md
+    python docs/render_pages.py --check  # exit 1 where a page and its data disagree
+
+A figure in a guide is written `<!--n:key-->2.21<!--/n-->` (units outside the marks): the
+comment pair is invisible on the site, and this script replaces what lies between with entry
+`key` of `numbers()`, read from a JSON or CSV file a script wrote (`docs/benchmarks/*.json` from
+`benchmarks/`, `docs/sweeps/*` from `benchmarks/sweep_maps*.py`). An unknown key, or a number
+that no page uses, is an error. README.md has its own template (docs/render_readme.py), whose
+formatting helpers this script shares. Standard library only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+_MARK = re.compile(r"<!--n:([a-z0-9_.]+)-->(.*?)<!--/n-->", re.S)
+
+_spec = importlib.util.spec_from_file_location(
+    "render_readme", Path(__file__).with_name("render_readme.py")
+)
+_readme = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_readme)
+_sig, _thousands = _readme._sig, _readme._thousands
+
+
+def _json(root: Path, rel: str) -> dict:
+    return json.loads((root / rel).read_text(encoding="utf-8"))
+
+
+def _load(uptime: str) -> str:
+    """`uptime`'s 1-minute load average (`... load average: 1.68, 2.41, 3.13` -> `1.7`)."""
+    return f"{float(uptime.split('load average:')[1].split(',')[0]):.1f}"
+
+
+def _sweeps(root: Path) -> dict[str, str]:
+    """docs/sweeps.md: the maps (sweep_maps.py, sweep_maps_facts.py) and sweep.json."""
+    out: dict[str, str] = {}
+    maps = _json(root, "docs/sweeps/maps.json")
+    names = ("stiffness_x_K", "stiffness_x_gamma1_na_smc", "period_x_stiffness", "inertia_x_noise")
+    m = [maps["maps"][k] for k in names]
+    out["maps.programs"] = ", ".join(str(x["programs"]) for x in m[:3]) + f" and {m[3]['programs']}"
+    out["maps.wall_s"] = (
+        ", ".join(f"{x['wall_s']:.0f}" for x in m[:3]) + f" and {m[3]['wall_s']:.0f}"
+    )
+    out["maps.load"] = _load(maps["uptime"])
+    period = maps["maps"]["period_x_stiffness"]
+    n_ctrl = len(period["controllers"])
+    out["maps.period_pairs"] = str(period["programs"] // n_ctrl)
+    out["maps.period_s_per_program"] = f"{period['wall_s'] / period['programs']:.1f}"
+
+    f = _json(root, "docs/sweeps/facts.json")
+    out["facts.rollouts"] = _thousands(f["rollouts"])
+    osc = f["oscillation"]
+    out["facts.k_max_mse"] = f"{f['max_mse']['stiffness_x_K']:.2f}"
+    out["facts.k_max_error"] = f"{osc['max_error_above']:.2f}"
+    out["facts.gamma1_max_mse"] = f"{f['max_mse']['stiffness_x_gamma1_na_smc']:.2f}"
+    inertia = f["inertia"]
+    lo, hi = inertia["ndo_nftsm"]["inertia_range"]
+    out["facts.inertia_range"] = f"{lo:.2f}-{hi:.2f}"
+    nftsm = inertia["ndo_nftsm"]["mse_range"]
+    out["facts.inertia_nftsm"] = f"{_sig(nftsm[0])} to {_sig(nftsm[1])}"
+    out["facts.inertia_nftsm_lowest"] = f"{inertia['ndo_nftsm']['lowest_at_inertia']:.2f}"
+    for c, digits in (("ndo_erlsmc", 3), ("ndo_pid", 2), ("na_smc", 2)):
+        a, b = inertia[c]["mse_range"]
+        out[f"facts.inertia_{c}"] = f"{_sig(a, digits)}-{_sig(b, digits)}"
+    out["facts.inertia_others_lowest"] = f"{inertia['ndo_pid']['lowest_at_inertia']:.2f}"
+    r1, r2 = f["ranking_inertia_x_noise"], f["ranking_period_x_stiffness"]
+    out["facts.ranking_inertia_points"] = str(r1["points"]) if r1["held"] == r1["points"] else "?"
+    out["facts.ranking_period_points"] = str(r2["points"]) if r2["held"] == r2["points"] else "?"
+    og = f["observer_gain"]
+    out["facts.k_table1_grid"] = f"{og['table1_K_grid']:.1f}"
+    out["facts.k_stiffness"] = f"{og['stiffness']:.0f}"
+    out["facts.k_nftsm_mse"] = _sig(og["nftsm_mse_table1_K"])
+    out["facts.k_nftsm_max_mse"] = _sig(og["nftsm_max_mse_table1_K_all_stiffness"])
+    out["facts.k_best"] = f"{og['nftsm_best_K']:.0f}"
+    out["facts.k_best_mse"] = _sig(og["nftsm_best_mse"])
+    out["facts.k_ratio"] = f"{og['ratio_table1_over_best']:.1f}"
+    out["facts.osc_points"] = str(osc["points_above"])
+    out["facts.osc_of"] = str(osc["points"])
+    out["facts.osc_threshold"] = f"{osc['threshold_mse']:g}"
+    a, b = osc["mse_range_above"]
+    out["facts.osc_range"] = f"{a:.2f}-{b:.2f}"
+
+    s = _json(root, "docs/benchmarks/sweep.json")
+    e = s["sweep_vs_engine"]
+    out["sweep.load_before"] = _load(s["uptime_before"])
+    out["sweep.load_after"] = _load(s["uptime_after"])
+    out["sweep.rollouts"] = _thousands(e["rollouts"])
+    out["sweep.sweep_s"] = f"{e['sweep_s']:.2f}"
+    out["sweep.bare_s"] = f"{e['bare_sharded_s']:.2f}"
+    out["sweep.over_bare"] = f"{e['sweep_over_bare']:.2f}"
+    out["sweep.over_bare_1024"] = f"{e['sweep_chunk_1024_over_bare']:.2f}"
+    out["sweep.met_over_bare"] = (
+        "yes" if e["sweep_over_bare"] <= e["goal_sweep_over_bare"] else "no"
+    )
+    out["sweep.map_s"] = f"{e['map_100x100_K_x_noise_after_compilation_s']:.2f}"
+    out["sweep.map_first_s"] = f"{e['map_100x100_K_x_noise_first_call_s']:.2f}"
+    bare = e["times_s"]["bare"]
+    out["sweep.bare_spread"] = f"{min(bare):.2f}-{max(bare):.2f}"
+    st = s["stream"]
+    out["sweep.stream_rss"] = f"{st['resume_maxrss_mib']:.0f}"
+    out["sweep.stream_chunks"] = str(st["chunks_total"])
+    out["sweep.stream_chunk"] = str(st["chunk_size"])
+    out["sweep.stream_t"] = f"{st['t_final_s']:g}"
+    out["sweep.stream_killed_after"] = str(st["chunks_done_at_sigkill"])
+    out["sweep.stream_kept"] = str(st["chunks_kept_on_resume"])
+    out["sweep.stream_computed"] = str(st["chunks_computed_on_resume"])
+    c2 = s["compile_two_static_axes"]
+    out["sweep.compile_programs"] = str(c2["programs"])
+    out["sweep.compile_s"] = f"{c2['wall_s']:.1f}"
+    out["sweep.compile_per_program"] = f"{c2['wall_s'] / c2['programs']:.0f}"
+    return out
+
+
+def numbers(root: Path = ROOT) -> dict[str, str]:
+    """Every marked figure of the guides, formatted, keyed by its name."""
+    return {**_sweeps(root)}
+
+
+def pages(root: Path = ROOT) -> list[Path]:
+    return sorted((root / "docs").glob("*.md"))
+
+
+def render_page(text: str, values: dict[str, str], name: str = "page") -> str:
+    """`text` with every `<!--n:key-->...<!--/n-->` filled from `values`."""
+    unknown = sorted({key for key, _ in _MARK.findall(text)} - values.keys())
+    if unknown:
+        raise KeyError(f"{name} marks figures with no data: {unknown}")
+    return _MARK.sub(lambda m: f"<!--n:{m.group(1)}-->{values[m.group(1)]}<!--/n-->", text)
+
+
+def render(root: Path = ROOT) -> dict[Path, str]:
+    """Every guide as the data give it now; a key of `numbers()` that no page uses is an error."""
+    values = numbers(root)
+    out, used = {}, set()
+    for path in pages(root):
+        text = path.read_text(encoding="utf-8")
+        used |= {m[0] for m in _MARK.findall(text)}
+        out[path] = render_page(text, values, path.name)
+    unused = sorted(values.keys() - used)
+    if unused:
+        raise KeyError(f"numbers() has figures that no page marks: {unused}")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="compare, do not write")
+    args = parser.parse_args(argv)
+    stale = []
+    for path, text in render().items():
+        if path.read_text(encoding="utf-8") != text:
+            stale.append(path.name)
+            if not args.check:
+                path.write_text(text, encoding="utf-8")
+    if args.check and stale:
+        print(f"stale figures in {stale}: run python docs/render_pages.py", file=sys.stderr)
+        return 1
+    print(("stale: " if args.check else "rewrote: ") + (", ".join(stale) or "none"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
