@@ -40,6 +40,11 @@ def _load(uptime: str) -> str:
     return f"{float(uptime.split('load average:')[1].split(',')[0]):.1f}"
 
 
+def _and(items: list[str]) -> str:
+    """`["1", "2", "3"]` -> `1, 2 and 3`."""
+    return ", ".join(items[:-1]) + f" and {items[-1]}" if len(items) > 1 else items[0]
+
+
 def _sweeps(root: Path) -> dict[str, str]:
     """docs/sweeps.md: the maps (sweep_maps.py, sweep_maps_facts.py) and sweep.json."""
     out: dict[str, str] = {}

@@ -21,6 +21,7 @@ import concurrent.futures
 import fnmatch
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -93,7 +94,8 @@ def page_blocks(path: Path) -> list[Block]:
 
 
 _SETUP = re.compile(
-    r"(pip |python -m pytest|ruff |mkdocs |jupyter |python benchmarks/|bash benchmarks/|python docs/)"
+    r"(pip |python -m pytest|ruff |mkdocs |jupyter "
+    r"|python benchmarks/|bash benchmarks/|python docs/)"
 )
 
 
@@ -149,6 +151,13 @@ for path, label, line in BLOCKS:
         rc = subprocess.run(["bash", "-e", path]).returncode
         if rc:
             sys.exit(f"{label}: exit {rc}")
+import resource
+cpu = sum(
+    getattr(resource.getrusage(who), f)
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+    for f in ("ru_utime", "ru_stime")
+)
+print(f"@@ cpu {cpu:.1f}", flush=True)
 """
 
 
@@ -193,20 +202,31 @@ def run_chain(chain: Chain) -> dict:
         }
         env.pop("JAX_ENABLE_X64", None)  # as a user's shell: the library's float32 default
         t0 = time.perf_counter()
+        proc = subprocess.Popen(
+            [sys.executable, str(driver)],
+            cwd=cwd,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,  # a timeout ends the block's own children too
+        )
         try:
-            proc = subprocess.run(
-                [sys.executable, str(driver)],
-                cwd=cwd,
-                env=env,
-                capture_output=True,
-                text=True,
-                timeout=_TIMEOUT_S,
-            )
-            rc, out = proc.returncode, proc.stdout + proc.stderr
-        except subprocess.TimeoutExpired as exc:
-            rc, out = "timeout", f"{exc.stdout or ''}{exc.stderr or ''}"
+            out, _ = proc.communicate(timeout=_TIMEOUT_S)
+            rc = proc.returncode
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            out, _ = proc.communicate()
+            rc = "timeout"
         seconds = time.perf_counter() - t0
-        return {"rc": rc, "out": out, "s": seconds, "left": _left_behind(cwd, chain)}
+        cpu = re.findall(r"^@@ cpu ([0-9.]+)$", out, re.M)
+        return {
+            "rc": rc,
+            "out": out,
+            "s": seconds,
+            "cpu": float(cpu[-1]) if cpu else float("nan"),
+            "left": _left_behind(cwd, chain),
+        }
 
 
 def _selected() -> list[Chain]:
@@ -222,10 +242,12 @@ def results():
     runs = _selected()
     t0 = time.perf_counter()
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        done = dict(zip((c.label for c in runs), pool.map(run_chain, runs)))
+        done = dict(zip((c.label for c in runs), pool.map(run_chain, runs), strict=True))
     total = time.perf_counter() - t0
-    lines = [f"{r['s']:6.1f} s  {label}" for label, r in done.items()]
-    print(f"\ndoc blocks: {len(runs)} chains in {total:.0f} s\n" + "\n".join(lines))
+    lines = [f"{r['s']:6.1f} s wall {r['cpu']:6.1f} s CPU  {label}" for label, r in done.items()]
+    cpu = sum(r["cpu"] for r in done.values())
+    print(f"\ndoc blocks: {len(runs)} chains in {total:.0f} s, {cpu:.0f} s CPU in all")
+    print("\n".join(lines))
     return done
 
 
