@@ -125,9 +125,185 @@ def _sweeps(root: Path) -> dict[str, str]:
     return out
 
 
+def _uptime_loads(uptime: str) -> str:
+    """`... load average: 7.17, 5.56, 3.60` -> `7.17, 5.56, 3.60`."""
+    return uptime.split("load average:")[1].strip()
+
+
+def _rate(x: float) -> str:
+    return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _first_calls(root: Path) -> dict[str, str]:
+    """docs/performance.md: benchmarks/first_call.py (first_call*.json)."""
+    out: dict[str, str] = {}
+    fc = _json(root, "docs/benchmarks/first_call.json")
+    out["first_call.load_start"] = _uptime_loads(fc["uptime_before"])
+    out["first_call.load_end"] = _uptime_loads(fc["uptime_after"])
+    s = fc["summary"]
+    steps = [
+        ("`import jaxfinger`", "import", 3),
+        ("`import jax` (first use, after it)", "import_jax", 2),
+        ("first 6-s `jf.simulate`", "simulate", 2),
+        ("first `jax.value_and_grad` of the 6-s cost", "value_and_grad", 2),
+        ("default `jf.tune`: first progress line", "tune_first_progress", 2),
+        ("default `jf.tune`: to its end", "tune", 2),
+        ("10 x 10 `jf.sweep` (6 s)", "sweep", 2),
+    ]
+    rows = [[label, f"{s[k]['cold']:.{d}f}", f"{s[k]['warm']:.{d}f}"] for label, k, d in steps]
+    head = ["step (fresh process, float32)", "cold: empty cache (s)", "warm: second process (s)"]
+    out["first_call.table"] = "\n\n" + _table(head, rows) + "\n\n"
+    imports = [
+        r["import_jax_s"]
+        for step in fc["first_calls"].values()
+        for runs in step.values()
+        for r in runs
+    ]
+    out["first_call.import_jax_range"] = f"{min(imports):.0f}-{max(imports):.0f}"
+    out["first_call.warm_simulate"] = f"{s['simulate']['warm']:.2f}"
+    out["first_call.warm_simulate_met"] = (
+        "met" if s["goals"]["warm_simulate_below_1s"] else "not met"
+    )
+    out["first_call.warm_progress"] = f"{s['tune_first_progress']['warm']:.2f}"
+    met = s["goals"]["warm_tune_first_progress_below_2s"]
+    out["first_call.warm_progress_met"] = "met" if met else "not met"
+    out["first_call.warm_progress_s"] = f"{s['tune_first_progress']['warm']:.0f}"
+
+    head = [
+        "particles",
+        "`jf.evaluate`",
+        "`jax.jit(jax.vmap(cost))`",
+        "numba_parallel",
+        "evaluate / jit(vmap)",
+        "evaluate / Numba",
+        "CPU ratio",
+    ]
+    for name, data in (
+        ("loaded", fc),
+        ("quiet", _json(root, "docs/benchmarks/first_call_throughput.json")),
+    ):
+        rows = []
+        for n, r in data["batch_throughput"]["sizes"].items():
+            e, j, nb = r["evaluate"], r["jit_vmap_one_device"], r["numba_parallel"]
+            rows.append(
+                [
+                    n,
+                    _rate(e["rollouts_per_s"]),
+                    _rate(j["rollouts_per_s"]),
+                    _rate(nb["rollouts_per_s"]),
+                    f"{r['evaluate_over_jit_vmap']:.2f}x",
+                    f"{r['evaluate_over_numba']:.2f}x",
+                    f"{e['cpu_median_s'] / j['cpu_median_s']:.2f}",
+                ]
+            )
+            tag = f"evaluate.{name}_{n}"
+            out[f"{tag}_over_jit"] = f"{r['evaluate_over_jit_vmap']:.2f}"
+            out[f"{tag}_over_numba"] = f"{r['evaluate_over_numba']:.2f}"
+            out[f"{tag}_cpu"] = f"{e['cpu_median_s'] / j['cpu_median_s']:.2f}"
+        out[f"evaluate.{name}_table"] = "\n\n" + _table(head, rows) + "\n\n"
+        loads = [float(_load(data[k])) for k in ("uptime_before", "uptime_mid", "uptime_after")]
+        out[f"evaluate.{name}_load"] = f"{min(loads):.1f}-{max(loads):.1f}"
+    for key in (
+        "quiet_20_over_jit",
+        "quiet_20_over_numba",
+        "quiet_20_cpu",
+        "loaded_20_over_jit",
+        "loaded_20_over_numba",
+        "loaded_4096_over_jit",
+        "loaded_4096_over_numba",
+        "loaded_4096_cpu",
+        "loaded_20_cpu",
+    ):
+        out.pop(f"evaluate.{key}")
+    return out
+
+
+def _throughput(root: Path) -> dict[str, str]:
+    """docs/performance.md: benchmarks/throughput.py (throughput.json)."""
+    out: dict[str, str] = {}
+    tp = _json(root, "docs/benchmarks/throughput.json")
+    res = tp["results"]
+    out["throughput.load"] = f"{tp['machine']['load_average_at_start'][0]:.1f}"
+    names = [
+        "jaxfinger",
+        "jaxfinger_defaults_off",
+        "numba_parallel",
+        "numpy_vectorised",
+        "python_loop",
+    ]
+    sizes = [r["n"] for r in res["jaxfinger"]["rows"]]
+    rate = {k: {r["n"]: r["rollouts_per_s"] for r in res[k]["rows"]} for k in names}
+    rows = []
+    for i, n in enumerate(sizes):
+        cells = [str(n)]
+        for k in names:
+            r = res[k]["rows"][i]
+            cells.append(_rate(r["rollouts_per_s"]) + ("*" if r.get("extrapolated") else ""))
+        rows.append(cells)
+    head = [
+        "particles",
+        "jaxfinger",
+        "defaults off",
+        "numba_parallel",
+        "numpy_vectorised",
+        "python_loop",
+    ]
+    out["throughput.table"] = "\n\n" + _table(head, rows) + "\n\n"
+    ratio_rows = []
+    for k, label in (
+        ("jaxfinger_defaults_off", "defaults off"),
+        ("numba_parallel", "numba_parallel"),
+        ("numpy_vectorised", "numpy_vectorised"),
+        ("python_loop", "python_loop"),
+    ):
+        ratio_rows.append(
+            [f"jaxfinger / {label}"] + [f"{rate['jaxfinger'][n] / rate[k][n]:.3g}x" for n in sizes]
+        )
+    out["throughput.ratios"] = (
+        "\n\n" + _table(["ratio (same run)"] + [str(n) for n in sizes], ratio_rows) + "\n\n"
+    )
+    jf_compile = [r["compile_s"] for r in res["jaxfinger"]["rows"]]
+    off_compile = [r["compile_s"] for r in res["jaxfinger_defaults_off"]["rows"]]
+    out["throughput.compile"] = f"{min(jf_compile):.2f}-{max(jf_compile):.2f}"
+    out["throughput.compile_off"] = f"{min(off_compile):.2f}-{max(off_compile):.2f}"
+    out["throughput.compile_short"] = f"{min(jf_compile):.1f}-{max(jf_compile):.1f}"
+    out["throughput.numba_compile"] = f"{res['numba_parallel']['compile_s']:.1f}"
+    steps = tp["workload"]["n_steps"] * tp["workload"]["substeps"]
+    big = rate["jaxfinger"][4096]
+    out["throughput.r4096"] = _thousands(big)
+    out["throughput.msteps_4096"] = f"{big * steps / 1e6:.1f}"
+    out["throughput.msteps_4096_short"] = f"{big * steps / 1e6:.0f}"
+    out["throughput.goal_share"] = f"{100 * big / 20000:.0f}"
+    out["throughput.ns_per_step"] = f"{tp['machine']['cores'] / (big * steps) * 1e9:.0f}"
+    r = {
+        k: rate["jaxfinger"][n] / rate[k][n]
+        for k in names[1:]
+        for n in (1, 20, 4096)
+        for k, n in [(k, n)]
+    }
+    ratio = {(k, n): rate["jaxfinger"][n] / rate[k][n] for k in names[1:] for n in sizes}
+    out["throughput.numba_4096"] = f"{ratio[('numba_parallel', 4096)]:.2f}"
+    out["throughput.numpy_4096"] = f"{ratio[('numpy_vectorised', 4096)]:.2f}"
+    out["throughput.numba_20"] = f"{ratio[('numba_parallel', 20)]:.2f}"
+    out["throughput.numba_1"] = f"{ratio[('numba_parallel', 1)]:.2f}"
+    off = [ratio[("jaxfinger_defaults_off", n)] for n in sizes]
+    out["throughput.off_range"] = f"{min(off):.2f}x-{max(off):.2f}x"
+    out["throughput.met_numba_4096"] = "yes" if ratio[("numba_parallel", 4096)] >= 5 else "no"
+    out["throughput.met_numpy_4096"] = "yes" if ratio[("numpy_vectorised", 4096)] >= 9 else "no"
+    out["throughput.met_numba_20"] = "yes" if ratio[("numba_parallel", 20)] >= 1 else "no"
+    out["throughput.us_step_1"] = f"{1e6 / (rate['jaxfinger'][1] * steps):.2f}"
+    out["throughput.us_step_numba_1"] = f"{1e6 / (rate['numba_parallel'][1] * steps):.2f}"
+    return out
+
+
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
-    return {**_sweeps(root)}
+    return {**_sweeps(root), **_first_calls(root), **_throughput(root)}
 
 
 def pages(root: Path = ROOT) -> list[Path]:
