@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import math
 import re
 import sys
 from pathlib import Path
@@ -132,6 +133,11 @@ def _uptime_loads(uptime: str) -> str:
 
 def _rate(x: float) -> str:
     return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+
+
+def _plain(x: float, digits: int = 2) -> str:
+    """`x` to `digits` significant figures without an exponent (`0.00088`, `0.68`)."""
+    return f"{x:.{max(0, digits - 1 - math.floor(math.log10(abs(x))))}f}" if x else "0"
 
 
 def _table(head: list[str], rows: list[list[str]]) -> str:
@@ -301,9 +307,80 @@ def _throughput(root: Path) -> dict[str, str]:
     return out
 
 
+def _pso_functions(root: Path) -> dict[str, str]:
+    """docs/tuning.md: benchmarks/pso_functions.py (pso_functions.json, part "functions")."""
+    out: dict[str, str] = {}
+    f = _json(root, "docs/benchmarks/pso_functions.json")["functions"]
+    default = f["jf_default_is"][0]
+    rank = {k: f"{v['mean_rank']:.2f}" for k, v in f["summary"].items()}
+    for key, name in (
+        ("default", default),
+        ("constriction", "jf_constriction"),
+        ("paper", "jf_paper"),
+        ("pyswarms_constriction", "pyswarms_constriction"),
+        ("pyswarms_doc", "pyswarms_doc"),
+        ("evosax", "evosax_default"),
+    ):
+        out[f"pso_functions.rank_{key}"] = rank[name]
+    out["pso_functions.settings"] = str(len(f["summary"]))
+    rows = f["results"]
+    out["pso_functions.problems"] = str(len(rows))
+    wins = sum(
+        r["methods"][default]["error"]["median"] < r["methods"]["jf_paper"]["error"]["median"]
+        for r in rows
+    )
+    out["pso_functions.default_wins"] = f"{wins} of {len(rows)}"
+    out["pso_functions.total_s"] = f"{f['total_time_s']:.0f}"
+    lo, hi = f["loadavg_before"][0], f["loadavg_after"][0]
+    out["pso_functions.load"] = f"{min(lo, hi):.0f}-{max(lo, hi):.0f}"
+    selected = [
+        ("sphere", 2),
+        ("rastrigin", 2),
+        ("schwefel", 2),
+        ("sphere", 30),
+        ("rosenbrock", 30),
+        ("griewank", 30),
+        ("rastrigin", 30),
+    ]
+    cols = [default, "jf_paper", "jf_constriction", "pyswarms_constriction", "evosax_default"]
+    table = []
+    for fn, dim in selected:
+        r = next(r for r in rows if r["function"] == fn and r["dim"] == dim)
+        cells = [f"{r['methods'][c]['error']['median']:.3g}" for c in cols]
+        name = fn.capitalize()
+        if fn == "sphere":
+            name = "sphere"
+        table.append([name, str(dim), f"{r['n_particles']} x {r['n_iterations']}", *cells])
+    head = [
+        "function",
+        "d",
+        "budget",
+        "default",
+        "paper",
+        "constriction",
+        "pyswarms (constr.)",
+        "evosax",
+    ]
+    out["pso_functions.table"] = "\n\n" + _table(head, table) + "\n\n"
+
+    def wall(prefix: str) -> str:
+        w = [
+            m["wall_s"]["median"]
+            for r in rows
+            for k, m in r["methods"].items()
+            if k.startswith(prefix)
+        ]
+        return f"{_plain(min(w))}-{_plain(max(w))}"
+
+    out["pso_functions.wall_jf"] = wall("jf_")
+    out["pso_functions.wall_pyswarms"] = wall("pyswarms")
+    out["pso_functions.wall_evosax"] = wall("evosax")
+    return out
+
+
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
-    return {**_sweeps(root), **_first_calls(root), **_throughput(root)}
+    return {**_sweeps(root), **_first_calls(root), **_throughput(root), **_pso_functions(root)}
 
 
 def pages(root: Path = ROOT) -> list[Path]:
