@@ -378,9 +378,47 @@ def _pso_functions(root: Path) -> dict[str, str]:
     return out
 
 
+def _sensitivity_rows(root: Path, controller: str) -> list[tuple[str, float, str]]:
+    """(parameter, elasticity, verdict) of docs/sweeps/sensitivity_<controller>.txt."""
+    lines = (root / f"docs/sweeps/sensitivity_{controller}.txt").read_text().splitlines()[2:]
+    rows = []
+    for line in lines:
+        cells = line.split(None, 6)
+        rows.append((cells[0], float(cells[5]), cells[6]))
+    return rows
+
+
+_FRIENDLY = {
+    "scenario.inertia_scale": "the inertia scale",
+    "plant.tendon_stiffness": "the tendon stiffness",
+    "plant.jbar": "the nominal inertia `jbar` the controller uses",
+    "plant.com": "the centre of mass",
+}
+
+
+def _sensitivities(root: Path) -> dict[str, str]:
+    """docs/sweeps.md: benchmarks/sweep_maps.py (docs/sweeps/sensitivity_*.txt)."""
+    pid = _sensitivity_rows(root, "ndo_pid")
+    nftsm = _sensitivity_rows(root, "ndo_nftsm")
+    out = {"sens.n": str(len(nftsm))}
+    agree = sum(v == "autodiff" for _, _, v in pid)
+    out["sens.pid_agree"] = str(agree) if agree < len(pid) else f"all {agree}"
+    finite = [r for r in nftsm if math.isfinite(r[1])]
+    top = sorted(finite, key=lambda r: -abs(r[1]))[:4]
+    parts = [f"{_FRIENDLY[name]} ({e:+.1f})" for name, e, _ in top]
+    out["sens.nftsm_top"] = ", ".join(parts[:3]) + f" and {parts[3]}"
+    return out
+
+
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
-    return {**_sweeps(root), **_first_calls(root), **_throughput(root), **_pso_functions(root)}
+    return {
+        **_sweeps(root),
+        **_sensitivities(root),
+        **_first_calls(root),
+        **_throughput(root),
+        **_pso_functions(root),
+    }
 
 
 def pages(root: Path = ROOT) -> list[Path]:
