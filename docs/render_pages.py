@@ -94,6 +94,15 @@ def _sweeps(root: Path) -> dict[str, str]:
     out["facts.osc_threshold"] = f"{osc['threshold_mse']:g}"
     a, b = osc["mse_range_above"]
     out["facts.osc_range"] = f"{a:.2f}-{b:.2f}"
+    per = f["period"]
+    nf, pid = per["ndo_nftsm"]["mse"], per["ndo_pid"]["mse"]
+    out["facts.period_nftsm"] = f"{_sig(nf[0])} to {_sig(nf[-1])}"
+    out["facts.period_pid"] = f"{_sig(pid[0])} to {_sig(pid[-1])}"
+    out["facts.period_monotone"] = (
+        "grows smoothly" if all(a < b for a, b in zip(nf[:-1], nf[1:], strict=True)) else "changes"
+    )
+    sub = maps["maps"]["stiffness_x_K"]["controllers"]["ndo_nftsm"]["substeps"]
+    out["maps.substeps"] = f"{min(sub)} to {max(sub)} substeps, {len(sub)} distinct counts"
 
     s = _json(root, "docs/benchmarks/sweep.json")
     e = s["sweep_vs_engine"]
