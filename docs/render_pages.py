@@ -419,6 +419,127 @@ def _sensitivities(root: Path) -> dict[str, str]:
     return out
 
 
+_LAW = {
+    "ndo_nftsm": "NDO-NFTSM",
+    "ndo_pid": "NDO-PID",
+    "ndo_erlsmc": "NDO-ERLSMC",
+    "na_smc": "NA-SMC",
+}
+
+
+def _gradients(root: Path) -> dict[str, str]:
+    """docs/performance.md: gradient.json, gradient_defaults_off.json, gradient_modes.json,
+    throughput_float64.json."""
+    out: dict[str, str] = {}
+    rows = []
+    for xla, name in (("defaults", "gradient"), ("off", "gradient_defaults_off")):
+        timing = _json(root, f"docs/benchmarks/{name}.json")["timing"]
+        for case, label in (("single", "1 rollout"), ("swarm64", "vmap, 64")):
+            for ckpt in ("True", "False"):
+                r = timing[f"checkpoint={ckpt}"][case]
+                ms = {
+                    k: r[k]["median_s"] * 1e3
+                    for k in ("forward", "value_and_grad", "value_and_grad_forward")
+                }
+                rows.append(
+                    [
+                        xla,
+                        "on" if ckpt == "True" else "off",
+                        label,
+                        f"{ms['forward']:.3g}",
+                        f"{ms['value_and_grad']:.3g}",
+                        f"{r['ratio_median']:.2g}",
+                        f"{ms['value_and_grad_forward']:.3g}",
+                        f"{r['ratio_forward_mode_median']:.2g}",
+                    ]
+                )
+                if xla == "defaults" and ckpt == "True":
+                    out[f"gradient.{case}_reverse_ratio"] = f"{r['ratio_median']:.2g}"
+                    out[f"gradient.{case}_forward_ratio"] = f"{r['ratio_forward_mode_median']:.2g}"
+    head = [
+        "XLA",
+        "checkpoint",
+        "case",
+        "forward (ms)",
+        "reverse (ms)",
+        "ratio",
+        "forward mode (ms)",
+        "ratio",
+    ]
+    out["gradient.table"] = "\n\n" + _table(head, rows) + "\n\n"
+    last, above = float(rows[-1][3]), float(rows[-2][3])
+    out["gradient.last_forward"] = rows[-1][3]
+    out["gradient.last_over_above"] = f"{last / above:.1f}"
+    mem = {
+        (m["t_final_s"], m["program"], m["checkpoint"]): m
+        for m in _json(root, "docs/benchmarks/gradient.json")["memory"]
+    }
+    for key, prog, ck in (
+        ("forward", "forward", True),
+        ("forward_mode", "value_and_grad_forward", True),
+        ("reverse_ckpt", "value_and_grad", True),
+        ("reverse", "value_and_grad", False),
+    ):
+        m = mem[(30.0, prog, ck)]
+        out[f"gradient.mem30_{key}"] = f"{m['temp_bytes'] / 2**20:.2f}"
+        out[f"gradient.mem30_{key}_per_step"] = f"{m['temp_bytes_per_step']:.0f}"
+
+    gm = _json(root, "docs/benchmarks/gradient_modes.json")
+    rows, right, miss = [], 0, 0.0
+    for r in gm["rows"]:
+        label = f"{r['plant']}, {_LAW[r['controller']]}" + (" per joint" if r["k"] > 3 else "")
+        f = r["forward_pass_s"]
+        rows.append(
+            [
+                label,
+                str(r["k"]),
+                str(r["batch"]),
+                f"{f * 1e3:.1f}",
+                f"{r['forward_mode_s'] / f:.2g}x",
+                f"{r['reverse_mode_s'] / f:.2g}x",
+                f"{r['forward_over_reverse']:.2f}",
+            ]
+        )
+        ok = (r["lanes"] <= 24) == (r["forward_over_reverse"] < 1)
+        right += ok
+        miss = miss if ok else max(miss, abs(r["forward_over_reverse"] - 1))
+    head = [
+        "plant, controller",
+        "k",
+        "B",
+        "forward pass (ms)",
+        "forward mode",
+        "reverse mode",
+        "forward / reverse",
+    ]
+    out["gradient_modes.table"] = "\n\n" + _table(head, rows) + "\n\n"
+    out["gradient_modes.right"] = f"{right} of the {len(rows)}"
+    out["gradient_modes.miss"] = f"{100 * miss:.0f}"
+    loads = [r["load"] for r in gm["rows"]]
+    out["gradient_modes.load"] = f"{min(loads):.1f}-{max(loads):.1f}"
+
+    f64 = {
+        r["n"]: r["rollouts_per_s"]
+        for r in _json(root, "docs/benchmarks/throughput_float64.json")["results"]["jaxfinger"][
+            "rows"
+        ]
+    }
+    f32 = {
+        r["n"]: r["rollouts_per_s"]
+        for r in _json(root, "docs/benchmarks/throughput.json")["results"]["jaxfinger"]["rows"]
+    }
+    sizes = sorted(f64)
+    out["float64.rates"] = _and([_thousands(f64[n]) for n in sizes])
+    out["float64.rates32"] = _and([_thousands(f32[n]) for n in sizes])
+    ratio = {n: f32[n] / f64[n] for n in sizes}
+    out["float64.ratio_1"] = f"{ratio[1]:.2f}"
+    out["float64.ratio_1_met"] = "met" if ratio[1] <= 2 else "not met"
+    out["float64.ratio_20"] = f"{ratio[20]:.1f}"
+    big = [ratio[n] for n in sizes if n > 20]
+    out["float64.ratio_big"] = f"{min(big):.1f}-{max(big):.1f}"
+    return out
+
+
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
     return {
@@ -427,6 +548,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         **_first_calls(root),
         **_throughput(root),
         **_pso_functions(root),
+        **_gradients(root),
     }
 
 
