@@ -540,6 +540,65 @@ def _gradients(root: Path) -> dict[str, str]:
     return out
 
 
+def _chain_pso_scaling(root: Path) -> dict[str, str]:
+    """docs/performance.md: chain_dynamics.json, pso.json, scaling.json."""
+    out: dict[str, str] = {}
+    c = _json(root, "docs/benchmarks/chain_dynamics.json")
+    rows = []
+    for key, label in (("batch1", "1 rollout"), ("batch4", "4-seed robust batch")):
+        r = c["summary"][key]
+        rows.append(
+            [label, f"{r['base_s'] * 1e3:.1f}", f"{r['this_s'] * 1e3:.1f}", f"{r['speedup']:.1f}x"]
+        )
+    out["chain.batch4_ms"] = rows[1][2]
+    out["chain.table"] = "\n\n" + _table(["", "before (ms)", "after (ms)", "speed-up"], rows)
+    out["chain.table"] += "\n\n"
+    loads = [r["load"] for side in c["runs"].values() for r in side]
+    out["chain.load"] = f"{min(loads):.1f}-{max(loads):.1f}"
+
+    p = _json(root, "docs/benchmarks/pso.json")
+    s, big, big_off = p["summary"], p["large"], p["large_defaults_off"]
+    on, off = s["jaxfinger"], s["jaxfinger_defaults_off"]
+    rows = [
+        [
+            "default process (2 host devices)",
+            f"{on['median_final_cost']:.6g}",
+            f"{on['best_final_cost']:.6g} / {on['worst_final_cost']:.6g}",
+            f"run {on['median_run_s']:.3g}, compile {on['compile_s_first']:.1f}",
+        ],
+        [
+            "`JAXFINGER_XLA_DEFAULTS=0`",
+            f"{off['median_final_cost']:.6g}",
+            f"{off['best_final_cost']:.6g} / {off['worst_final_cost']:.6g}",
+            f"run {off['median_run_s']:.3g}, compile {off['compile_s_first']:.1f}",
+        ],
+    ]
+    for r, label in ((big, "default"), (big_off, "defaults off")):
+        rows.append(
+            [
+                f"large run, 4096 x 100, {label}",
+                f"best {r['best_fitness']:.6g}",
+                "",
+                f"run {r['run_s']:.1f} ({_thousands(r['rollouts_per_s'])} rollouts/s), "
+                f"compile {r['compile_s']:.1f}",
+            ]
+        )
+    head = ["run", "median final cost", "best / worst", "time (s, median)"]
+    out["pso.table"] = "\n\n" + _table(head, rows) + "\n\n"
+    out["pso.speedup"] = f"{off['median_run_s'] / on['median_run_s']:.1f}"
+    out["pso.met"] = "met" if on["median_run_s"] < 1 else "not met"
+    out["pso.large_speedup"] = f"{big['rollouts_per_s'] / big_off['rollouts_per_s']:.1f}"
+
+    sc = _json(root, "docs/benchmarks/scaling.json")
+    rate = {r["layout"]: _thousands(r["rollouts_per_s"]) for r in sc["rows"]}
+    out["scaling.particles"] = str(sc["rows"][0]["particles"])
+    out["scaling.rates"] = (
+        f"{rate['1x1']} rollouts/s in 1 process x 1 device, {rate['1x2']} in 1 x 2 and "
+        f"{rate['2x1']} in 2 x 1"
+    )
+    return out
+
+
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
     return {
@@ -549,6 +608,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         **_throughput(root),
         **_pso_functions(root),
         **_gradients(root),
+        **_chain_pso_scaling(root),
     }
 
 
