@@ -599,6 +599,42 @@ def _chain_pso_scaling(root: Path) -> dict[str, str]:
     return out
 
 
+def _refine_rule(root: Path) -> dict[str, str]:
+    """docs/tuning.md: benchmarks/refine_rule.py (refine_rule.json)."""
+    d = _json(root, "docs/benchmarks/refine_rule.json")
+    out: dict[str, str] = {}
+    problems: dict[str, list[dict]] = {}
+    for r in d["rows"]:
+        problems.setdefault(r["problem"], []).append(r)
+    rows = []
+    for name, runs in problems.items():
+        r0 = runs[0]
+        what = (
+            f"{r0['controller']} on {r0['plant']}, {r0['dim']} numbers, "
+            f"PSO {r0['pso'][0]} x {r0['pso'][1]}"
+        )
+        skips = sum(r["rule_skips"] for r in runs)
+        acc = sum(r["accepted"] for r in runs)
+        change = ", ".join(f"{100 * r['heldout_change']:+.1f} %" for r in runs)
+        rows.append([f"`{name}`", what, f"{skips}/{len(runs)}", f"{acc}/{len(runs)}", change])
+    head = [
+        "problem",
+        "what",
+        "rule skips",
+        "refinement accepted",
+        "held-out change, result vs PSO's finalist",
+    ]
+    out["refine_rule.table"] = "\n\n" + _table(head, rows) + "\n\n"
+    s = d["summary"]
+    out["refine_rule.accepted"] = f"{s['accepted']} of {s['runs']}"
+    out["refine_rule.skips"] = f"{s['rule_skips']} of the {s['runs']}"
+    out["refine_rule.skipped_but_accepted"] = str(s["skipped_but_accepted"])
+    out["refine_rule.kept"] = str(s["kept_and_accepted"])
+    out["refine_rule.saved"] = f"{s['refine_s_saved']:.0f} s of the {s['refine_s_total']:.0f} s"
+    out["refine_rule.seeds"] = str(d["settings"]["seeds"])
+    return out
+
+
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
     return {
@@ -609,6 +645,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         **_pso_functions(root),
         **_gradients(root),
         **_chain_pso_scaling(root),
+        **_refine_rule(root),
     }
 
 
