@@ -635,6 +635,46 @@ def _refine_rule(root: Path) -> dict[str, str]:
     return out
 
 
+def _search_boxes(root: Path) -> dict[str, str]:
+    """docs/tuning.md: benchmarks/search_boxes.py (search_boxes.json)."""
+    runs = _json(root, "docs/benchmarks/search_boxes.json")["runs"]
+
+    def wide(ctrl: str, gain: str) -> tuple[float, float]:
+        xs = [v["x"][gain] for k, v in runs.items() if k.startswith(f"{ctrl}/wide/")]
+        return min(xs), max(xs)
+
+    def ratios(ctrl: str) -> list[float]:
+        pairs = [
+            (v, runs[k.replace("/default/", "/wide/")])
+            for k, v in runs.items()
+            if k.startswith(f"{ctrl}/default/")
+        ]
+        return [a["holdout"] / b["holdout"] for a, b in pairs]
+
+    def sci(x: float) -> str:
+        e = math.floor(math.log10(x))
+        return f"{x / 10**e:.3g}e{e}"
+
+    out: dict[str, str] = {}
+    lo, hi = wide("ndo_pid", "kp")
+    out["boxes.pid_kp"] = f"{sci(lo)}-{sci(hi)}"
+    for g in ("c", "k"):
+        lo, hi = wide("ndo_erlsmc", g)
+        out[f"boxes.erlsmc_{g}"] = f"{lo:.0f}-{hi:.0f}"
+    lo, hi = wide("na_smc", "gamma1")
+    out["boxes.nasmc_gamma1"] = f"about {_sig((lo + hi) / 2, 1)}"
+    lo, hi = wide("na_smc", "eta")
+    out["boxes.nasmc_eta"] = f"{lo:.0f}-{hi:.0f}"
+    r = ratios("na_smc")
+    out["boxes.nasmc_holdout"] = f"{min(r):.0f}-{max(r):.0f}x lower"
+    lo, hi = wide("ndo_nftsm", "k1")
+    out["boxes.nftsm_k1"] = f"{_thousands(lo)}-{_thousands(hi)}"
+    out["boxes.nftsm_k1_max"] = _thousands(hi)
+    r = [100 * (1 - 1 / x) for x in ratios("ndo_nftsm")]
+    out["boxes.nftsm_holdout"] = f"{min(r):.0f}-{max(r):.0f} % lower"
+    return out
+
+
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
     return {
@@ -646,6 +686,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         **_gradients(root),
         **_chain_pso_scaling(root),
         **_refine_rule(root),
+        **_search_boxes(root),
     }
 
 
