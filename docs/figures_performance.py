@@ -180,6 +180,13 @@ def _throughput(root: Path) -> dict[str, str]:
     out["throughput.met_numba_4096"] = "yes" if ratio[("numba_parallel", 4096)] >= 5 else "no"
     out["throughput.met_numpy_4096"] = "yes" if ratio[("numpy_vectorised", 4096)] >= 9 else "no"
     out["throughput.met_numba_20"] = "yes" if ratio[("numba_parallel", 20)] >= 1 else "no"
+    cc = tp["cross_check"]
+    b64 = cc["float64"]["baselines"].values()
+    b32 = [b for k, b in cc["float32"]["baselines"].items() if k != "python_loop"]
+    out["throughput.cc64_max"] = _sig(max(b["max_rel"] for b in b64), 2)
+    out["throughput.cc_particles"] = str(max(b["particles"] for b in b64))
+    out["throughput.cc32_median"] = _sig(max(b["median_rel"] for b in b32), 1)
+    out["throughput.cc32_max"] = _sig(max(b["max_rel"] for b in b32), 2)
     out["throughput.us_step_1"] = f"{1e6 / (rate['jaxfinger'][1] * steps):.2f}"
     out["throughput.us_step_numba_1"] = f"{1e6 / (rate['numba_parallel'][1] * steps):.2f}"
     return out

@@ -12,7 +12,7 @@ user's data, a cluster, a checkout of the repository, or minutes of compute) car
 
 A block writes only into a folder it names that `.gitignore` covers (`results/`): the test
 fails on any other file left in the working folder. The blocks run two at a time (the CI
-machine has two cores); `JAXFINGER_DOC_BLOCKS=page.md` runs one page's blocks only.
+machine has two cores); `JAXFINGER_DOC_BLOCKS=a.md,b.md` runs those pages' blocks only.
 """
 
 from __future__ import annotations
@@ -233,7 +233,8 @@ def _selected() -> list[Chain]:
     runs, _, _ = chains()
     only = os.environ.get("JAXFINGER_DOC_BLOCKS")
     if only:
-        runs = [c for c in runs if any(Path(b.page).name == only for b in c.blocks)]
+        names = set(only.split(","))
+        runs = [c for c in runs if Path(c.blocks[0].page).name in names]
     return runs
 
 
