@@ -57,6 +57,11 @@ def _table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
+def _k(k: float) -> str:
+    """An observer gain as the page writes it: `6.8`, `368`."""
+    return f"{k:.2g}" if k < 10 else f"{k:.0f}"
+
+
 def _sweeps(root: Path) -> dict[str, str]:
     """docs/sweeps.md: the maps (sweep_maps.py, sweep_maps_facts.py) and sweep.json."""
     out: dict[str, str] = {}
@@ -105,6 +110,31 @@ def _sweeps(root: Path) -> dict[str, str]:
     out["facts.osc_threshold"] = f"{osc['threshold_mse']:g}"
     a, b = osc["mse_range_above"]
     out["facts.osc_range"] = f"{a:.2f}-{b:.2f}"
+    axis = maps["maps"]["stiffness_x_K"]["axes"][0]  # plant.tendon_stiffness=log:LO:HI:N
+    lo_s, hi_s, n_s = axis.split("=log:")[1].split(":")
+    n_grid = int(n_s)
+    grid = [float(lo_s) * (float(hi_s) / float(lo_s)) ** (i / (n_grid - 1)) for i in range(n_grid)]
+
+    def stiff(xs: list[float]) -> str:
+        """Grid stiffnesses as runs of neighbours: `25-251 and 1000`, `every stiffness`."""
+        if len(xs) == n_grid:
+            return "every stiffness"
+        idx = [min(range(n_grid), key=lambda i: abs(math.log(grid[i] / x))) for x in sorted(xs)]
+        runs, start = [], idx[0]
+        for a, b in zip(idx, [*idx[1:], None], strict=True):
+            if b != a + 1:
+                lo, hi = f"{grid[start]:.0f}", f"{grid[a]:.0f}"
+                runs.append(lo if lo == hi else f"{lo}-{hi}")
+                if b is not None:
+                    start = b
+        return _and(runs)
+
+    for c in ("ndo_nftsm", "ndo_erlsmc", "ndo_pid"):
+        parts = [
+            f"K = {_k(float(k))} ({stiff(v)})"
+            for k, v in sorted(osc.get(c, {}).items(), key=lambda kv: float(kv[0]))
+        ]
+        out[f"facts.osc_{c}"] = _and(parts) if parts else "no K"
     per = f["period"]
     nf, pid = per["ndo_nftsm"]["mse"], per["ndo_pid"]["mse"]
     out["facts.period_nftsm"] = f"{_sig(nf[0])} to {_sig(nf[-1])}"
