@@ -353,3 +353,54 @@ def _search_boxes(root: Path) -> dict[str, str]:
     r = [100 * (1 - 1 / x) for x in ratios("ndo_nftsm")]
     out["boxes.nftsm_holdout"] = f"{min(r):.0f}-{max(r):.0f} % lower"
     return out
+
+
+def _per_joint(root: Path) -> dict[str, str]:
+    """docs/tuning.md: benchmarks/per_joint.py (per_joint.json, per_joint_many.json)."""
+    out: dict[str, str] = {}
+    for key, name in (("pj", "per_joint"), ("pjm", "per_joint_many")):
+        d = _json(root, f"docs/benchmarks/{name}.json")
+        n_alone = d["settings"]["iterations_alone"]
+        rows = []
+        for r in d["runs"]:
+            a, b = r["refined"], r["alone"]
+            start = f"{a['holdout_before_refine']:.5f}"
+            if a["selected"] != "refined":
+                start += " (refinement rejected)"
+            change = (b["holdout"] - a["holdout"]) / b["holdout"]
+            rows.append(
+                [
+                    str(r["seed"]),
+                    f"{a['holdout']:.5f} ± {a['holdout_se']:.4f}",
+                    start,
+                    f"{b['holdout']:.5f} ± {b['holdout_se']:.4f}",
+                    f"{100 * change:+.1f} %",
+                    f"{a['wall_s']:.0f} / {b['wall_s']:.0f}",
+                ]
+            )
+        head = [
+            "key",
+            "held-out, PSO + refine",
+            "(its PSO start)",
+            f"held-out, PSO alone ({n_alone} it.)",
+            "change",
+            "wall (s) refine / alone",
+        ]
+        out[f"{key}.table"] = "\n\n" + _table(head, rows) + "\n\n"
+        s = d["summary"]
+        out[f"{key}.summary"] = (
+            f"Median {100 * s['median_relative_gain']:+.1f} % (min "
+            f"{100 * s['min_relative_gain']:+.1f} %, max {100 * s['max_relative_gain']:+.1f} %); "
+            f"refinement better on {s['refined_better']} of {s['n']} keys; sign test p = "
+            f"{s['sign_test_p']:.3g}, Wilcoxon p = {s['wilcoxon_p']:.3g}"
+        )
+        out[f"{key}.met"] = "met" if s["goal_met"] else "not met"
+        out[f"{key}.iterations_alone"] = str(n_alone)
+        w = d["warmup"]
+        out[f"{key}.per_iteration"] = f"{w['pso_s_per_iteration']:.3g}"
+        out[f"{key}.wall_refined"] = f"{w['wall_refined_s']:.3g}"
+        out[f"{key}.wall_pso"] = f"{w['wall_alone_at_same_iterations_s']:.3g}"
+        out[f"{key}.walls"] = (
+            f"median {s['median_wall_refined_s']:.0f} s vs {s['median_wall_alone_s']:.0f} s"
+        )
+    return out

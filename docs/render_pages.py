@@ -41,6 +41,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         f._pso_functions,
         f._refine_rule,
         f._search_boxes,
+        f._per_joint,
         p._first_calls,
         p._throughput,
         p._gradients,
