@@ -42,6 +42,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         f._refine_rule,
         f._search_boxes,
         f._per_joint,
+        f._per_joint_reruns,
         p._first_calls,
         p._throughput,
         p._gradients,
