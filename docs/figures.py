@@ -136,6 +136,8 @@ def _sweeps(root: Path) -> dict[str, str]:
         ]
         out[f"facts.osc_{c}"] = _and(parts) if parts else "no K"
     per = f["period"]
+    lo_sub, hi_sub = per["substeps_range"]
+    out["facts.period_substeps"] = f"{lo_sub}-{hi_sub}"
     nf, pid = per["ndo_nftsm"]["mse"], per["ndo_pid"]["mse"]
     out["facts.period_nftsm"] = f"{_sig(nf[0])} to {_sig(nf[-1])}"
     out["facts.period_pid"] = f"{_sig(pid[0])} to {_sig(pid[-1])}"
