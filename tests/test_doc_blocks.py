@@ -5,10 +5,11 @@ empty temporary working folder, exactly as written: nothing is prepended or repl
 that goes on from the one above it (it uses that block's names) says so with the line
 `<!-- block: continues -->` right above its fence; it then runs in the same process, after the
 blocks it continues. A ```bash block runs (`bash -e`, same folder) when it calls `jaxfinger`
-or `python` (not `python -m pytest`); blocks of `pip`, `pytest`, `ruff`, `mkdocs` or `jupyter`
-alone set up a checkout and are not run. A block that cannot run by nature (it needs the
-user's data, a cluster, a checkout of the repository, or minutes of compute) carries
-`<!-- block: not run — the reason -->` right above its fence; the test lists those.
+or `python`; a block of a checkout's own commands only (`pip`, `pytest`, `ruff`, `mkdocs`,
+`jupyter`, the scripts of `benchmarks/` and `docs/`) is listed and not run. A block that
+cannot run by nature (the user's own data, a cluster, two processes on a fixed port, minutes
+of compute) carries `<!-- block: not run — the reason -->` right above its fence; the test
+lists those.
 
 A block writes only into a folder it names that `.gitignore` covers (`results/`): the test
 fails on any other file left in the working folder. The blocks run two at a time (the CI
@@ -269,7 +270,7 @@ def test_every_block_is_run_set_up_or_marked_with_a_reason():
     no_reason = [b.label for b in skipped if len(b.not_run) < 10]
     assert not no_reason, f"'not run' without a reason: {no_reason}"
     print(f"\n{n_blocks} blocks: {sum(len(c.blocks) for c in runs)} run in {len(runs)} chains,")
-    print(f"{len(setup)} setup blocks (pip, pytest, ruff, mkdocs, jupyter) not run,")
+    print(f"{len(setup)} blocks of a checkout's own commands not run,")
     print(f"{len(skipped)} marked not run:")
     for b in skipped:
         print(f"  {b.label}: {b.not_run}")
