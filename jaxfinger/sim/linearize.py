@@ -31,12 +31,18 @@ Switching laws have no linearisation at their equilibrium and are refused (Value
   autodiff would return the finite (wrong) slope of the safe power.
 
 NDO-ERLSMC's `sat(s / delta)` is linear inside its boundary layer, which holds at an
-equilibrium; NDO-PID is linear. Only the flexible-joint plant (`finger`, `finger3`, `liu`) is
-supported; a tendon plant raises NotImplementedError.
+equilibrium; NDO-PID is linear.
+
+Tendon plants (`finger_tendon`, `finger3_tendon`): `jaxfinger.sim.tendon_linearize`. The state
+is `(q, q', theta, theta')` with `m` motor angles, the open-loop input the `m` motor torques, the
+closed-loop input a joint torque added to the controller's command before the tension
+distribution. Linearised only where every tendon is taut and no joint stop is engaged (the
+pull-only tension `max(0, k e + c e')` and the stops are smooth there); elsewhere ValueError.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -50,7 +56,9 @@ from ..dynamics.plants import PlantState
 from .config import SimConfig
 
 __all__ = [
+    "Actuated",
     "LinearModel",
+    "actuated",
     "check_linearisable",
     "closed_loop_step",
     "equilibrium",
@@ -59,6 +67,7 @@ __all__ = [
     "names",
     "plant_step",
     "resolve_config",
+    "state_names",
 ]
 
 _CONTROL_MISSING = 'python-control is not installed: pip install "jaxfinger[control]"'
@@ -108,12 +117,8 @@ class LinearModel(NamedTuple):
 
 
 def resolve_config(plant, config: SimConfig | None = None) -> SimConfig:
-    """`config` (default `SimConfig(t_final=1.0)`, dt 1 ms) resolved for `plant`."""
-    if models.is_tendon(plant):
-        raise NotImplementedError(
-            "jf.linearize supports the flexible-joint plants (finger, finger3, liu); the "
-            "tendon plant's pull-only tensions and stops are not linearised yet"
-        )
+    """`config` (default `SimConfig(t_final=1.0)`, dt 1 ms) resolved for `plant` (joint or
+    tendon plant)."""
     return (config or SimConfig(t_final=1.0)).resolve(plant)
 
 
@@ -157,6 +162,57 @@ def plant_step(plant, state: PlantState, tau, cfg: SimConfig) -> PlantState:
         return PlantState(q, qd, th, thd), None
 
     return jax.lax.scan(sub, state, None, length=cfg.substeps)[0]
+
+
+class Actuated(NamedTuple):
+    """The plant as a controller drives it (`actuated`): one control period under a joint torque.
+
+    `rest(q)`: the state at rest holding posture `q` (rad); `step(state, tau)`: the state one
+    period later under the joint torque `tau` (n,) N m (already limited); `keep(state)`: the
+    tuple of linearised fields, `full(parts)` its inverse, `fields` their names;
+    `check(state, tau)`: raise ValueError (host side) where the step map has no derivative.
+    """
+
+    rest: Callable
+    step: Callable
+    keep: Callable
+    full: Callable
+    fields: tuple
+    check: Callable
+
+
+def _no_check(state, tau) -> None:
+    return None
+
+
+def actuated(plant, cfg: SimConfig) -> Actuated:
+    """The joint plant's `Actuated` (tendon plants: `tendon_linearize.actuated`)."""
+    if models.is_tendon(plant):
+        from . import tendon_linearize
+
+        return tendon_linearize.actuated(plant, cfg)
+    if cfg.rigid:
+        keep = lambda ps: ps[:2]  # noqa: E731
+        full = lambda parts: PlantState(*parts, *parts)  # noqa: E731
+        fields = ("q", "qd")
+    else:
+        keep = lambda ps: tuple(ps)  # noqa: E731
+        full = lambda parts: PlantState(*parts)  # noqa: E731
+        fields = PlantState._fields
+    return Actuated(
+        lambda q: _plant_state(plant, q, holding_torque(plant, q), cfg.rigid),
+        lambda ps, tau: plant_step(plant, ps, tau, cfg),
+        keep, full, fields, _no_check,
+    )  # fmt: skip
+
+
+def state_names(act: Actuated, state) -> tuple:
+    """`plant.field[i]` for every scalar of `act.keep(state)`, in flattening order."""
+    return tuple(
+        f"plant.{f}[{i}]"
+        for f, leaf in zip(act.fields, act.keep(state), strict=True)
+        for i in range(int(np.size(leaf)))
+    )
 
 
 def check_linearisable(controller: Controller, gains) -> None:
@@ -232,12 +288,13 @@ def closed_loop_step(plant, controller: Controller, gains, q_ref, cfg: SimConfig
     """
     nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, q_ref.dtype))
     zero = jnp.zeros_like(q_ref)
+    act = actuated(plant, cfg)
 
-    def step(ps: PlantState, cs, u):
+    def step(ps, cs, u):
         obs = Observation(jnp.zeros((), q_ref.dtype), ps.q, ps.qd, q_ref, zero, zero)
         out, cs_next = controller.step(gains, nominal, cs, obs)
         tau = jnp.clip(out.tau + u, -plant.torque_limit, plant.torque_limit)
-        return plant_step(plant, ps, tau, cfg), cs_next, tau
+        return act.step(ps, tau), cs_next, tau
 
     return step
 
@@ -250,8 +307,8 @@ def equilibrium(plant, controller: Controller, gains, q, cfg: SimConfig, iterati
     residual 1e-10 in float64, 1e-5 in float32) or if the torque sits on its limit.
     """
     step = closed_loop_step(plant, controller, gains, q, cfg)
-    u0 = holding_torque(plant, q)
-    ps0 = _plant_state(plant, q, u0, cfg.rigid)
+    act = actuated(plant, cfg)
+    ps0 = act.rest(q)
     nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, q.dtype))
     zero = jnp.zeros_like(q)
     cs0 = controller.init(gains, nominal, Observation(zero[0] * 0, q, zero, q, zero, zero))
@@ -281,6 +338,7 @@ def equilibrium(plant, controller: Controller, gains, q, cfg: SimConfig, iterati
     tau = step(ps, cs, zero)[2]
     if np.any(np.abs(np.asarray(tau)) >= np.asarray(plant.torque_limit)):
         raise ValueError(f"the torque {np.asarray(tau)} N m holding q sits on its limit")
+    act.check(ps, tau)
     return ps, cs, tau
 
 
@@ -290,19 +348,17 @@ def _closed_loop(plant, controller, gains, q, cfg: SimConfig) -> LinearModel:
     n = plants.n_joints(plant)
     ps0, cs0, tau0 = equilibrium(plant, controller, gains, q, cfg)
     step = closed_loop_step(plant, controller, gains, q, cfg)
-    keep = (lambda ps: ps[:2]) if cfg.rigid else (lambda ps: tuple(ps))
-    x0, unravel = ravel_pytree((keep(ps0), cs0))
+    act = actuated(plant, cfg)
+    x0, unravel = ravel_pytree((act.keep(ps0), cs0))
 
     def f(x, u):
         parts, cs = unravel(x)
-        ps = PlantState(*parts, *parts) if cfg.rigid else PlantState(*parts)
-        ps1, cs1, _ = step(ps, cs, u)
-        return ravel_pytree((keep(ps1), cs1))[0]
+        ps1, cs1, _ = step(act.full(parts), cs, u)
+        return ravel_pytree((act.keep(ps1), cs1))[0]
 
     u0 = jnp.zeros_like(q)
     a, b = jax.jacfwd(f, argnums=(0, 1))(x0, u0)
-    fields = ("q", "qd") if cfg.rigid else PlantState._fields
-    states = tuple(f"plant.{f}[{i}]" for f in fields for i in range(n)) + tuple(names("ctrl", cs0))
+    states = state_names(act, ps0) + tuple(names("ctrl", cs0))
     c = np.zeros((n, x0.size))
     c[:, :n] = np.eye(n)
     return LinearModel(
@@ -319,9 +375,13 @@ def linearize(plant, controller=None, gains=None, *, at, config: SimConfig | Non
     `linearize(plant, controller, gains, at=q)`: plant + observer + controller about the
     closed-loop equilibrium with the reference held at `q` (input: a torque added at the
     actuator, output `q`). See the module docstring for the equations and what is refused.
+    A tendon plant: input the motor torques (open loop) or a joint torque added before the
+    tension distribution (closed loop), about a point with every tendon taut and no stop
+    engaged (`jaxfinger.sim.tendon_linearize`).
 
     Args:
-      plant: a flexible-joint `Plant` (`jf.plants.finger()`, `finger3()`, `liu()`).
+      plant: a `Plant` (`jf.plants.finger()`, `finger3()`, `liu()`) or a `TendonPlant`
+        (`jf.plants.get("finger_tendon")`, `"finger3_tendon"`).
       controller: a `Controller` or its registry name; None for the open-loop plant.
       gains: its gains (default: `controller.default_gains`, Table 1).
       at: (n,) rad, the posture (or a number for every joint).
@@ -332,16 +392,21 @@ def linearize(plant, controller=None, gains=None, *, at, config: SimConfig | Non
       A `LinearModel` (A, B, C, D, dt, state/input/output names, operating point).
 
     Raises:
-      ValueError: a switching law (use `jf.tuning.boundary_layer_gains`), no equilibrium, or
-        the holding torque on its limit.
-      NotImplementedError: a tendon plant.
+      ValueError: a switching law (use `jf.tuning.boundary_layer_gains`), no equilibrium, the
+        holding torque on its limit, or (tendon plant) a slack tendon, an engaged stop, an
+        infeasible tension distribution or the fingertip on its contact object.
     """
-    cfg = resolve_config(plant, config)
     dtype = jnp.result_type(plant.jbar)
     q = jnp.broadcast_to(jnp.asarray(at, dtype), (plants.n_joints(plant),))
+    if controller is None and gains is not None:
+        raise ValueError("gains given without a controller")
+    if controller is None and models.is_tendon(plant):
+        from . import tendon_linearize
+
+        tendon_linearize.check_operating_point(plant, tendon_linearize.rest(plant, q))
+        return tendon_linearize.open_loop(plant, q, resolve_config(plant, config))
+    cfg = resolve_config(plant, config)
     if controller is None:
-        if gains is not None:
-            raise ValueError("gains given without a controller")
         return _open_loop(plant, q, cfg)
     if isinstance(controller, str):
         from ..controllers import get

@@ -47,7 +47,6 @@ from jax.flatten_util import ravel_pytree
 
 from ..controllers.base import Nominal, Observation
 from ..dynamics import plants
-from ..dynamics.plants import PlantState
 from . import linearize as lin
 from .config import SimConfig
 
@@ -97,16 +96,14 @@ def loop(plant, controller, gains=None, *, at, config: SimConfig | None = None) 
     q = jnp.broadcast_to(jnp.asarray(at, dtype), (n,))
     gains = jax.tree_util.tree_map(lambda g: jnp.asarray(g, dtype), gains)
     ps0, cs0, tau0 = lin.equilibrium(plant, controller, gains, q, cfg)
-    keep = (lambda ps: ps[:2]) if cfg.rigid else (lambda ps: tuple(ps))
-    xp0, unravel_p = ravel_pytree(keep(ps0))
+    act = lin.actuated(plant, cfg)
+    xp0, unravel_p = ravel_pytree(act.keep(ps0))
     xc0, unravel_c = ravel_pytree(cs0)
     nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, dtype))
     zero = jnp.zeros_like(q)
 
     def f_plant(x, tau):
-        parts = unravel_p(x)
-        ps = PlantState(*parts, *parts) if cfg.rigid else PlantState(*parts)
-        return ravel_pytree(keep(lin.plant_step(plant, ps, tau, cfg)))[0]
+        return ravel_pytree(act.keep(act.step(act.full(unravel_p(x)), tau)))[0]
 
     def f_ctrl(xc, y):
         obs = Observation(jnp.zeros((), dtype), y[:n], y[n:], q, zero, zero)
@@ -118,9 +115,7 @@ def loop(plant, controller, gains=None, *, at, config: SimConfig | None = None) 
     (ac, bc), (cc, dc) = jax.jacfwd(f_ctrl, argnums=(0, 1))(xc0, y0)
     cm = np.zeros((2 * n, xp0.size))
     cm[:, : 2 * n] = np.eye(2 * n)
-    fields = ("q", "qd") if cfg.rigid else PlantState._fields
-    states = tuple(f"plant.{f}[{i}]" for f in fields for i in range(n))
-    states += tuple(lin.names("ctrl", cs0))
+    states = lin.state_names(act, ps0) + tuple(lin.names("ctrl", cs0))
     taus = tuple(f"tau[{i}]" for i in range(n))
     ys = tuple(f"q[{i}]" for i in range(n)) + tuple(f"qd[{i}]" for i in range(n))
     p_model = lin.LinearModel(
