@@ -41,7 +41,14 @@ from ..dynamics.tendons import TendonPlant, TendonState
 from .config import SimConfig
 from .linearize import Actuated, LinearModel, state_names
 
-__all__ = ["actuated", "check_operating_point", "joint_torque_step", "motor_step", "open_loop", "rest"]
+__all__ = [
+    "actuated",
+    "check_operating_point",
+    "joint_torque_step",
+    "motor_step",
+    "open_loop",
+    "rest",
+]
 
 
 def motor_step(tp: TendonPlant, state: TendonState, u, cfg: SimConfig) -> TendonState:
