@@ -10,6 +10,7 @@ difference gives (a 1 % change in one tendon's stiffness moves `q` by ~1e-4 rad 
 check integrates ours with a 10x larger step: then the difference is RK4's own error (< 1e-6 rad).
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -107,3 +108,57 @@ def test_finger3_n_plus_1_matches_mujoco():
     assert np.ptp(q, axis=0).min() > 1e-3
     np.testing.assert_allclose(q, q_mj, atol=1e-9, rtol=0)
     np.testing.assert_allclose(th, th_mj, atol=1e-9, rtol=0)
+
+
+def _mujoco_press(tp, st0, u):
+    """`jf.plants.to_mjcf(tp)` in MuJoCo: `q` (N+1, n) and the normal contact force (N,) N at
+    the end of each period (0 without contact)."""
+    import jaxfinger as jf
+
+    model = mujoco.MjModel.from_xml_string(jf.plants.to_mjcf(tp, timestep=H))
+    data = mujoco.MjData(model)
+    qa, ta, _, td = tendon_mjcf.joint_addresses(model, *tp.routing.shape)
+    data.qpos[qa], data.qpos[ta] = np.asarray(st0.q), np.asarray(st0.theta)
+    data.qvel[td] = np.asarray(st0.thetad)
+    q, f_n, f6 = [data.qpos[qa].copy()], [], np.zeros(6)
+    for k in range(u.shape[0]):
+        data.qfrc_applied[:] = 0.0
+        data.qfrc_applied[td] = u[k]
+        for _ in range(int(round(DT / H))):
+            mujoco.mj_step(model, data)
+        mujoco.mj_forward(model, data)  # contacts of the state reached
+        f6[:] = 0.0
+        if data.ncon:
+            mujoco.mj_contactForce(model, data, 0, f6)
+        q.append(data.qpos[qa].copy())
+        f_n.append(f6[0])
+    return model, np.asarray(q), np.asarray(f_n)
+
+
+@pytest.mark.slow
+def test_fingertip_contact_matches_mujoco_frictionless(tp):
+    """The flexor presses the tip 2.6 mm into a frictionless object above it (0.2 s).
+
+    Tolerance. The exported pair's normal force is `k_c r + c_c r'` up to a relative ~1e-4 (the
+    impedance `d = 1e-4` terms of MuJoCo's soft constraint, `tendon_mjcf`): measured 2e-4 of the
+    5.2 N peak force and 3.4e-6 rad in `q`. 2e-5 rad is six times that and 17 times below what a
+    1 % change of the contact stiffness gives (3.4e-4 rad here); 1e-3 of the peak for `f_n`.
+    """
+    from jaxfinger.dynamics import contact
+    from jaxfinger.dynamics.tendon_mjcf import invweight0
+
+    obj = contact.above(tp.link.length, 0.6, friction=0.0)
+    tp = tp._replace(stop_damping=0 * tp.stop_damping, contact=obj)
+    st0, f0, rho = _start(tp, [0.5])
+    t = np.arange(N) * DT
+    u = np.stack([rho[0] * (f0[0] + 40 * np.minimum(t / 0.1, 1)), rho[1] * f0[1] + 0 * t], 1)
+    model, q_mj, f_mj = _mujoco_press(tp, st0, u)
+    assert model.npair == 1 and model.ngeom == 2 and model.opt.disableflags == 0  # contact on
+    np.testing.assert_allclose(model.body_invweight0[1, 0], invweight0(tp.link), 1e-12)
+    states, tens = tendon_rollout.open_loop(tp, st0, jnp.asarray(u), DT, int(round(DT / H)))
+    q = np.asarray(states.q)
+    force = jax.vmap(lambda a, b: contact.contact_force(obj, tp.link.length, a, b)[1])
+    f_n = np.asarray(force(states.q, states.qd))
+    assert f_n.max() > 4.0 and float(tens.min()) > 0  # pressed, tendons taut
+    np.testing.assert_allclose(q, q_mj, atol=2e-5, rtol=0)
+    np.testing.assert_allclose(f_n[1:], f_mj, atol=1e-3 * f_n.max(), rtol=0)
