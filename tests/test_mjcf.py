@@ -100,3 +100,23 @@ def test_export_cli_writes_mjcf_and_rejects_bad_input_in_one_line(tmp_path):
     assert "unknown plant" in res.stderr and not bad.exists()
     res = _cli("export", "--plant", "finger", "--mjcf", str(tmp_path / "no_dir" / "x.xml"))
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_export_cli_contact_object_of_a_tendon_plant(tmp_path, capsys):
+    from jaxfinger.cli import main
+    from jaxfinger.dynamics import contact
+
+    out = tmp_path / "grasp.xml"
+    args = ["export", "--plant", "finger_tendon", "--contact-at", "0.6", "--mjcf", str(out)]
+    assert main(args) == 0
+    with jax.enable_x64(True):
+        tp = jf.plants.get("finger_tendon")
+        want = jf.plants.to_mjcf(tp._replace(contact=contact.above(tp.link.length, 0.6)))
+    text = out.read_text(encoding="utf-8")
+    assert text == want and text.count("<pair ") == 1 and 'contact="disable"' not in text
+    assert 'condim="3"' in text and 'cone="elliptic"' in text  # the default object has friction
+    bad = tmp_path / "bad.xml"
+    capsys.readouterr()
+    assert main(["export", "--plant", "finger", "--contact-at", "0.6", "--mjcf", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "joint plant" in err and not bad.exists()

@@ -33,7 +33,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             "broken at the actuator and the sensitivity peak."
         ),
     )
-    p.add_argument("--plant", default="finger", help="joint plant preset (default: finger)")
+    p.add_argument(
+        "--plant", default="finger", help="plant preset, joint or tendon (default: finger)"
+    )
     add_plant_file_option(p)
     p.add_argument("--controller", default="ndo_pid", help="controller (default: ndo_pid)")
     p.add_argument("--gains", default=None, help="gain overrides: JSON object or a JSON file")

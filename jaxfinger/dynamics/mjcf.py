@@ -17,8 +17,9 @@ terms:
 A rigid plant (`tendon_stiffness = inf`, e.g. `liu`) has no rotors: the joints carry
 `armature = M` and `damping = b + D`, and the motor torque is applied on the joint's dof. The
 joint limits `q_min, q_max` are documented but not enforced by the model, so they are not
-exported. The tendon plant is `jaxfinger.dynamics.tendon_mjcf` (tendons, dead bands, stops).
-RK4 at `timestep` s; contacts disabled.
+exported. The tendon plant is `jaxfinger.dynamics.tendon_mjcf` (tendons, dead bands, stops and
+its fingertip contact object, the one contact pair enabled). RK4 at `timestep` s; a joint plant
+has no contact object, its contacts are disabled.
 """
 
 from __future__ import annotations
@@ -111,7 +112,9 @@ def to_mjcf(plant, path: str | os.PathLike | None = None, timestep: float = 1e-5
 
     Args:
       plant: a preset name, a `Plant` (`jf.plants.finger()`, `finger3()`, `liu()`) or a
-        `TendonPlant` (`jf.plants.get("finger_tendon")`; `jaxfinger.dynamics.tendon_mjcf`).
+        `TendonPlant` (`jf.plants.get("finger_tendon")`; `jaxfinger.dynamics.tendon_mjcf`),
+        with its fingertip contact object if it has one (`tp._replace(contact=...)`: a tip
+        sphere, a plane and their pair; what MuJoCo's soft contact keeps is in tendon_mjcf).
       path: if given, the file is written there atomically (`jaxfinger.io.files`).
       timestep: MuJoCo's RK4 step, s (match the rollout's substep `dt / substeps` to compare).
 
