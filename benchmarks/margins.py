@@ -9,8 +9,14 @@ For Table 1 gains and for the robust-tuned gains of `docs/benchmarks/search_boxe
 
     python benchmarks/margins.py --out docs/benchmarks/margins.json --page docs/control.md
 
-`--page` rewrites the table between the `margins-table` markers of that page from the JSON
-(`table`), so the page's numbers are the JSON's (tests/test_linearize.py checks it).
+The same for the tendon plant `finger_tendon()` (Table 1 gains; `tendon_runs`), and the
+agreement figures of the linearisations (`agreement`, `benchmarks/linearize_agreement.py`):
+against central finite differences of the nonlinear step maps, python-control's `linearize`
+and the decay of a small perturbation, for `finger()` and `finger_tendon()` at 0.3 rad.
+
+`--page` rewrites the tables between the `margins-table`, `tendon-margins-table` and
+`agreement-table` markers of that page from the JSON (`table`, `agreement_table`), so the
+page's numbers are the JSON's (tests/test_linearize.py checks it).
 """
 
 from __future__ import annotations
@@ -29,9 +35,18 @@ import numpy as np  # noqa: E402
 import jaxfinger as jf  # noqa: E402
 from jaxfinger.sim import margins  # noqa: E402
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+import linearize_agreement  # noqa: E402
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 NAMES = ("ndo_nftsm", "ndo_erlsmc", "na_smc", "ndo_pid")
 POSTURES = (0.0, 0.5)
+AGREEMENT = (
+    ("finger", "ndo_erlsmc"),
+    ("finger_tendon", "ndo_erlsmc"),
+    ("finger_tendon", "ndo_pid"),
+)
+AGREEMENT_Q = 0.3
 
 
 def _gains(name: str, which: str):
@@ -69,7 +84,11 @@ def _row(plant, name, gains, q):
     }
 
 
-BEGIN, END = "<!-- margins-table: begin -->", "<!-- margins-table: end -->"
+MARKERS = {
+    "runs": ("<!-- margins-table: begin -->", "<!-- margins-table: end -->"),
+    "tendon_runs": ("<!-- tendon-margins-table: begin -->", "<!-- tendon-margins-table: end -->"),
+    "agreement": ("<!-- agreement-table: begin -->", "<!-- agreement-table: end -->"),
+}
 
 
 def _num(x, fmt):
@@ -104,22 +123,52 @@ def table(runs: dict) -> str:
     return "\n".join(lines)
 
 
-def write_page(page: pathlib.Path, runs: dict) -> None:
-    """Replace the table between `BEGIN` and `END` of `page`."""
+def _sci(x):
+    return "—" if x is None else f"{x:.1e}"
+
+
+def agreement_table(agreement: dict) -> str:
+    """The Markdown table of `margins.json`'s `agreement` (one row per plant and controller)."""
+    lines = [
+        "| plant / closed loop | open A, B vs differences | open A, B vs python-control "
+        "| closed A vs differences | perturbation vs A^k | decay rate / max abs(z) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for key, r in agreement.items():
+        plant, name, q = key.split("/")
+        lines.append(
+            f"| `{plant}` / `{name}` at {q[2:]} rad | {_sci(r['open_fd_A'])}, "
+            f"{_sci(r['open_fd_B'])} | {_sci(r['open_control_A'])}, {_sci(r['open_control_B'])} "
+            f"| {_sci(r['closed_fd_A'])} | {_sci(r['decay_error'])} "
+            f"| {r['decay_rate']:.7f} / {r['pole_modulus']:.7f} |"
+        )
+    return "\n".join(lines)
+
+
+def tables(data: dict) -> dict:
+    """The page's three tables from the JSON, by marker key."""
+    return {
+        "runs": table(data["runs"]),
+        "tendon_runs": table(data["tendon_runs"]),
+        "agreement": agreement_table(data["agreement"]),
+    }
+
+
+def write_page(page: pathlib.Path, data: dict) -> None:
+    """Replace each table between its markers (`MARKERS`) of `page`."""
     text = page.read_text(encoding="utf-8")
-    start, stop = text.index(BEGIN) + len(BEGIN), text.index(END)
-    page.write_text(text[:start] + "\n" + table(runs) + "\n" + text[stop:], encoding="utf-8")
+    for key, body in tables(data).items():
+        begin, end = MARKERS[key]
+        start, stop = text.index(begin) + len(begin), text.index(end)
+        text = text[:start] + "\n" + body + "\n" + text[stop:]
+    page.write_text(text, encoding="utf-8")
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=None)
-    parser.add_argument("--page", default=None, help="rewrite this page's margins table")
-    args = parser.parse_args(argv)
-    plant = jf.plants.finger()
+def _runs(plant, which_gains) -> dict:
+    """Poles and margins of the four controllers on `plant` at `POSTURES` (printed too)."""
     runs = {}
     for name in NAMES:
-        for which in ("table1", "tuned"):
+        for which in which_gains:
             gains = _gains(name, which)
             variant = ""
             if name == "na_smc":
@@ -142,18 +191,42 @@ def main(argv=None) -> int:
                         f"{r['phase_margin_deg']:.1f} deg @ {r['phase_margin_freq']:.1f} rad/s  "
                         f"Ms {r['ms']:.3f}"
                     )
+    return runs
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=None)
+    parser.add_argument("--page", default=None, help="rewrite this page's margins table")
+    args = parser.parse_args(argv)
+    runs = _runs(jf.plants.finger(), ("table1", "tuned"))
+    tendon_runs = _runs(jf.plants.get("finger_tendon"), ("table1",))
+    agreement = {}
+    for plant_name, name in AGREEMENT:
+        key = f"{plant_name}/{name}/q={AGREEMENT_Q:g}"
+        agreement[key] = linearize_agreement.agreement(jf.plants.get(plant_name), name, AGREEMENT_Q)
+        print(key, {k: f"{v:.3g}" for k, v in agreement[key].items() if v is not None})
     out = {
         "benchmark": "margins",
         "command": "python benchmarks/margins.py " + " ".join(argv or sys.argv[1:]),
-        "settings": {"plant": "finger", "postures": POSTURES, "dt": 1e-3, "dtype": "float64"},
+        "settings": {
+            "plant": "finger",
+            "tendon_plant": "finger_tendon",
+            "postures": POSTURES,
+            "agreement_posture": AGREEMENT_Q,
+            "dt": 1e-3,
+            "dtype": "float64",
+        },
         "runs": runs,
+        "tendon_runs": tendon_runs,
+        "agreement": agreement,
     }
     if args.out:
         from jaxfinger.io.provenance import atomic_write_json
 
         atomic_write_json(args.out, out)
     if args.page:
-        write_page(pathlib.Path(args.page), runs)
+        write_page(pathlib.Path(args.page), out)
     return 0
 
 

@@ -149,13 +149,11 @@ def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop, tuned)
 
 
 @pytest.mark.slow
-def test_refuses_switching_laws_and_tendon_plants(plant):
+def test_refuses_switching_laws(plant):
     with pytest.raises(ValueError, match="unbounded slope"):
         jf.linearize(plant, "ndo_nftsm", at=Q)
     with pytest.raises(ValueError, match="boundary_layer_gains"):
         jf.linearize(plant, "na_smc", at=Q)
-    with pytest.raises(NotImplementedError, match="tendon"):
-        jf.linearize(jf.plants.get("finger_tendon"), at=Q)
 
 
 def test_to_control_without_python_control_says_what_to_install(plant, monkeypatch):
@@ -217,9 +215,11 @@ def test_the_control_page_table_is_the_benchmark_json():
     spec = importlib.util.spec_from_file_location("bench_margins", root / "benchmarks/margins.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    runs = json.loads((root / "docs/benchmarks/margins.json").read_text())["runs"]
+    data = json.loads((root / "docs/benchmarks/margins.json").read_text())
     page = (root / "docs/control.md").read_text(encoding="utf-8")
-    assert bench.table(runs) in page
+    for key, body in bench.tables(data).items():
+        begin, end = bench.MARKERS[key]
+        assert f"{begin}\n{body}\n{end}" in page, key
 
 
 @pytest.mark.slow

@@ -53,6 +53,7 @@ from jax.flatten_util import ravel_pytree
 from ..controllers.base import Controller, Nominal, Observation
 from ..dynamics import integrators, models, plants
 from ..dynamics.plants import PlantState
+from . import tendon_linearize
 from .config import SimConfig
 
 __all__ = [
@@ -188,9 +189,7 @@ def _no_check(state, tau) -> None:
 def actuated(plant, cfg: SimConfig) -> Actuated:
     """The joint plant's `Actuated` (tendon plants: `tendon_linearize.actuated`)."""
     if models.is_tendon(plant):
-        from . import tendon_linearize
-
-        return tendon_linearize.actuated(plant, cfg)
+        return Actuated(*tendon_linearize.actuated(plant, cfg))
     if cfg.rigid:
         keep = lambda ps: ps[:2]  # noqa: E731
         full = lambda parts: PlantState(*parts, *parts)  # noqa: E731
@@ -275,6 +274,18 @@ def _open_loop(plant, q, cfg: SimConfig) -> LinearModel:
         np.asarray(a), np.asarray(b), c, np.zeros((n, n)), cfg.dt, states,
         tuple(f"tau[{i}]" for i in range(n)), tuple(f"q[{i}]" for i in range(n)),
         np.asarray(x0), np.asarray(u0),
+    )  # fmt: skip
+
+
+def _tendon_open_loop(tp, q, cfg: SimConfig) -> LinearModel:
+    n, m = tp.routing.shape
+    a, b, x0, u0 = tendon_linearize.open_loop_jacobians(tp, q, cfg)
+    c = np.zeros((n, x0.size))
+    c[:, :n] = np.eye(n)
+    states = state_names(actuated(tp, cfg), tendon_linearize.rest(tp, q))
+    return LinearModel(
+        a, b, c, np.zeros((n, m)), cfg.dt, states, tuple(f"u_motor[{j}]" for j in range(m)),
+        tuple(f"q[{i}]" for i in range(n)), x0, u0,
     )  # fmt: skip
 
 
@@ -401,10 +412,8 @@ def linearize(plant, controller=None, gains=None, *, at, config: SimConfig | Non
     if controller is None and gains is not None:
         raise ValueError("gains given without a controller")
     if controller is None and models.is_tendon(plant):
-        from . import tendon_linearize
-
         tendon_linearize.check_operating_point(plant, tendon_linearize.rest(plant, q))
-        return tendon_linearize.open_loop(plant, q, resolve_config(plant, config))
+        return _tendon_open_loop(plant, q, resolve_config(plant, config))
     cfg = resolve_config(plant, config)
     if controller is None:
         return _open_loop(plant, q, cfg)

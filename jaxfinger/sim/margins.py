@@ -7,7 +7,9 @@ Everything here is numpy on the host, from the autodiff linearisations of
 `jaxfinger.sim.linearize` about the closed-loop equilibrium at posture `q`:
 
 - the plant `P`: `x+ = Ap x + Bp tau`, measured `y = (q, q') = Cm x` (no feedthrough: the
-  controller measures at the start of the period and the torque acts over it);
+  controller measures at the start of the period and the torque acts over it); for a tendon
+  plant `tau` is the joint-torque command, and `P` includes the tension distribution and the
+  motor command (`jaxfinger.sim.tendon_linearize`, every tendon taut);
 - the controller `K`: `xc+ = Ac xc + Bc y`, `tau = Cc xc + Dc y` (observer, integrator or RBF
   weights in `xc`), the Jacobian of `controller.step`.
 

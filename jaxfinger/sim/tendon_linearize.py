@@ -1,6 +1,6 @@
 """The tendon plant in `jf.linearize`: its step maps, its operating point and where it is refused.
 
-    open = jf.linearize(jf.plants.get("finger_tendon"), at=0.3)           # motors in, q out
+    open = jf.linearize(jf.plants.get("finger_tendon"), at=0.3)            # motors in, q out
     closed = jf.linearize(jf.plants.get("finger_tendon"), "ndo_pid", at=0.3)
 
 State `x = (q, q', theta, theta')`, (2(n + m),): joint angles and rates, motor angles and rates
@@ -39,14 +39,13 @@ from jax.flatten_util import ravel_pytree
 from ..dynamics import contact, integrators, tendons
 from ..dynamics.tendons import TendonPlant, TendonState
 from .config import SimConfig
-from .linearize import Actuated, LinearModel, state_names
 
 __all__ = [
     "actuated",
     "check_operating_point",
     "joint_torque_step",
     "motor_step",
-    "open_loop",
+    "open_loop_jacobians",
     "rest",
 ]
 
@@ -121,9 +120,10 @@ def check_operating_point(tp: TendonPlant, state: TendonState, tau=None) -> None
             )
 
 
-def actuated(tp: TendonPlant, cfg: SimConfig) -> Actuated:
-    """The tendon plant as a controller drives it (joint torque in, `linearize.Actuated`)."""
-    return Actuated(
+def actuated(tp: TendonPlant, cfg: SimConfig) -> tuple:
+    """The fields of `linearize.Actuated` for the tendon plant (joint torque in): `(rest, step,
+    keep, full, fields, check)`."""
+    return (
         lambda q: rest(tp, q),
         lambda st, tau: joint_torque_step(tp, st, tau, cfg),
         lambda st: tuple(st),
@@ -133,9 +133,9 @@ def actuated(tp: TendonPlant, cfg: SimConfig) -> Actuated:
     )
 
 
-def open_loop(tp: TendonPlant, q, cfg: SimConfig) -> LinearModel:
-    """The open-loop tendon plant at rest at `q` (n,) rad: input motor torques, output `q`."""
-    n, m = tp.routing.shape
+def open_loop_jacobians(tp: TendonPlant, q, cfg: SimConfig):
+    """`(A, B, x0, u0)` of the open-loop tendon plant at rest at `q` (n,) rad: `x0` (2(n+m),),
+    input the motor torques `u0` (m,) N m (numpy arrays; `jf.linearize` names them)."""
     st0 = rest(tp, q)
     u0 = tp.pulley_radius * tendons.tension(tp, st0)
     check_operating_point(tp, st0)
@@ -148,11 +148,4 @@ def open_loop(tp: TendonPlant, q, cfg: SimConfig) -> LinearModel:
         return ravel_pytree(tuple(motor_step(tp, TendonState(*unravel(x)), u, cfg)))[0]
 
     a, b = jax.jacfwd(step, argnums=(0, 1))(x0, u0)
-    act = actuated(tp, cfg)
-    c = np.zeros((n, x0.size))
-    c[:, :n] = np.eye(n)
-    return LinearModel(
-        np.asarray(a), np.asarray(b), c, np.zeros((n, m)), cfg.dt, state_names(act, st0),
-        tuple(f"u_motor[{j}]" for j in range(m)), tuple(f"q[{i}]" for i in range(n)),
-        np.asarray(x0), np.asarray(u0),
-    )  # fmt: skip
+    return np.asarray(a), np.asarray(b), np.asarray(x0), np.asarray(u0)
