@@ -154,3 +154,5 @@ def test_refuses_slack_tendons_stops_and_contact_in_one_line(tp):
         with pytest.raises(ValueError, match=match) as err:
             jf.linearize(plant, at=at)
         assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="on or past its stop"):  # before any Newton step
+        jf.linearize(tp, CTRL, at=float(tp.q_max[0]) + 0.01)

@@ -320,6 +320,7 @@ def equilibrium(plant, controller: Controller, gains, q, cfg: SimConfig, iterati
     step = closed_loop_step(plant, controller, gains, q, cfg)
     act = actuated(plant, cfg)
     ps0 = act.rest(q)
+    act.check(ps0, None)  # a tendon plant slack or on a stop at q: refused before Newton
     nominal = Nominal(plant.jbar, plant.torque_limit, jnp.asarray(cfg.dt, q.dtype))
     zero = jnp.zeros_like(q)
     cs0 = controller.init(gains, nominal, Observation(zero[0] * 0, q, zero, q, zero, zero))
@@ -411,9 +412,10 @@ def linearize(plant, controller=None, gains=None, *, at, config: SimConfig | Non
     q = jnp.broadcast_to(jnp.asarray(at, dtype), (plants.n_joints(plant),))
     if controller is None and gains is not None:
         raise ValueError("gains given without a controller")
-    if controller is None and models.is_tendon(plant):
+    if models.is_tendon(plant):  # slack or on a stop at rest at q: refused before any compile
         tendon_linearize.check_operating_point(plant, tendon_linearize.rest(plant, q))
-        return _tendon_open_loop(plant, q, resolve_config(plant, config))
+        if controller is None:
+            return _tendon_open_loop(plant, q, resolve_config(plant, config))
     cfg = resolve_config(plant, config)
     if controller is None:
         return _open_loop(plant, q, cfg)
