@@ -251,3 +251,14 @@ def test_finger3_closed_loop_is_the_interconnection_and_has_three_loops():
     res = margins.analyse(plant3, "ndo_pid", at=q3, n_freq=3000)
     assert res.stable and res.gain_margin.shape == (3,) and np.all(res.gain_margin > 1)
     assert np.all((res.phase_margin > 0) & (res.phase_margin < 180)) and res.ms >= 1
+
+
+@pytest.mark.slow
+def test_the_closed_loop_linearises_in_float32_to_the_float64_poles(plant, erl_loop, float32):
+    # float32, the library's default: Newton stops at float32's rounding floor (a resting
+    # velocity keeps a residual of a few ulp) instead of refusing the equilibrium
+    model = jf.linearize(jf.plants.finger(), "ndo_erlsmc", at=Q)
+    assert model.A.dtype == np.float32
+    radius32 = np.max(np.abs(np.linalg.eigvals(np.asarray(model.A, np.float64))))
+    radius64 = np.max(np.abs(np.linalg.eigvals(np.asarray(erl_loop.closed.A))))
+    assert abs(radius32 - radius64) < 1e-5, (radius32, radius64)

@@ -314,8 +314,9 @@ def equilibrium(plant, controller: Controller, gains, q, cfg: SimConfig, iterati
     """The closed loop's fixed point near posture `q`: `(plant state, controller state, tau)`.
 
     Newton's method on `f(x) - x = 0` with minimum-norm (least-squares) steps, from the plant
-    held at `q` and `controller.init`. Raises ValueError if it does not converge (relative
-    residual 1e-10 in float64, 1e-5 in float32) or if the torque sits on its limit.
+    held at `q` and `controller.init`. Raises ValueError if it does not converge (residual
+    1e-10 relative to each entry in float64; in float32 1e-5 relative to each entry or to the
+    largest one, float32's rounding floor) or if the torque sits on its limit.
     """
     step = closed_loop_step(plant, controller, gains, q, cfg)
     act = actuated(plant, cfg)
@@ -333,11 +334,16 @@ def equilibrium(plant, controller: Controller, gains, q, cfg: SimConfig, iterati
 
     f_jit = jax.jit(f)
     jac = jax.jit(jax.jacfwd(f))
-    tol = 1e-10 if x.dtype == jnp.float64 else 1e-5
+    x64 = x.dtype == jnp.float64
+    tol = 1e-10 if x64 else 1e-5
     scale = np.maximum(np.abs(np.asarray(x)), 1e-3)
     for _ in range(iterations):
         r = np.asarray(f_jit(x) - x)
         if np.max(np.abs(r) / scale) < tol:
+            break
+        # float32: a state that rests at zero (a velocity) keeps a residual of a few ulp of
+        # the largest entry's terms, which no Newton step removes; judge it against that entry
+        if not x64 and np.max(np.abs(r)) < tol * max(float(np.max(np.abs(np.asarray(x)))), 1.0):
             break
         a = np.asarray(jac(x)) - np.eye(x.size)
         x = x - jnp.asarray(np.linalg.lstsq(a, r, rcond=None)[0], x.dtype)
