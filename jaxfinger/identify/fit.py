@@ -11,12 +11,15 @@ when recorded), over every sample of every recording, stacked. The unknowns `z`
 Levenberg–Marquardt (`identify.lm`) on the exact Jacobian `jax.jacfwd` (forward mode: one pass
 with `p` tangents, for `p` = tens of unknowns and thousands of residuals); residual and Jacobian
 are compiled once per set of shapes and reused by later calls. Uncertainty: `identify.uncertainty`.
+Options of `Solver`: multiple shooting (`identify.shooting`) and several starts in one vmapped
+program (`identify.multistart`); with both off the fit is the single-shooting one above.
 """
 
 from __future__ import annotations
 
 import functools
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +27,7 @@ import numpy as np
 
 from .. import _legacy
 from ..dynamics import models, stability, tendons
-from . import lm, parameters, response, uncertainty
+from . import lm, multistart, parameters, response, shooting, uncertainty
 from .recording import Recording
 from .result import Identification
 from .solver import Solver
@@ -181,35 +184,113 @@ def identify(
     if substeps is None:
         substeps = max(_substeps(start_plant, r.dt, integrator, rigid) for r in recordings)
     metas = tuple((r.dt, int(substeps), r.theta is not None) for r in recordings)
-    data = tuple(
-        (jnp.asarray(r.tau), jnp.asarray(r.q), None if r.theta is None else jnp.asarray(r.theta))
-        for r in recordings
-    )
     z0 = np.concatenate([z_phys] + [_start_state(start_plant, r, rigid) for r in recordings])
     lower, upper = parameters.z_bounds(lay, dict(bounds or {}))
-    res_fn, jac_fn = _compiled(lay, metas, integrator)
     plant_data = jax.tree_util.tree_map(jnp.asarray, plant)
+    problem = _problem(solver, lay, metas, recordings, start_plant, z0, lower, upper, integrator)
+    res_fn, jac_fn, data, zs0, lo, hi, extra, _ = problem
 
     def res(z):
-        return res_fn(jnp.asarray(z), plant_data, data)
+        return res_fn(jnp.asarray(z), plant_data, data, *extra)
 
     def jac(z):
         if jacobian == "autodiff":
-            return jac_fn(jnp.asarray(z), plant_data, data)
+            return jac_fn(jnp.asarray(z), plant_data, data, *extra)
         return _forward_differences(res, z)
 
     t0 = time.perf_counter()
-    sol = lm.solve(jac, res, z0, lower, upper, options, progress)
+    starts, zs_start = (), zs0
+    if solver.starts is not None and not (isinstance(solver.starts, int) and solver.starts == 1):
+        zs_start, starts = _multistart(solver, lay, plant, start, zs0, lo, hi, jac_fn,
+                                       options, plant_data, data, extra)  # fmt: skip
+    sol = lm.solve(jac, res, zs_start, lo, hi, options, progress)
     wall = time.perf_counter() - t0
     cov = uncertainty.covariance(sol.jacobian, sol.residual)
+    gap = None
+    if solver.segment_length is not None:
+        keep = shooting.keep_indices(lay, problem.plans)
+        n_data = sum(r.q.size + (0 if r.theta is None else r.theta.size) for r in recordings)
+        gap = shooting.gaps(sol.residual, n_data, solver.continuity_weight)
+        cov = shooting.reduce(cov, keep)
+        sol = sol._replace(z=sol.z[keep], residual=sol.residual[:n_data])
     uncertainty.warn_unidentifiable(lay.labels(), cov.unidentifiable, cov.condition)
     fitted, _ = parameters.apply(plant, lay, jnp.asarray(sol.z))
     ident = Identification.build(
         name, plant, fitted, lay, z0, sol, cov, recordings, metas, wall, integrator
     )
+    if starts or gap is not None:
+        ident = ident.with_solver_report(starts, gap)
     if validation:
         ident = ident.with_validation(_validate(fitted, validation, m, rigid, metas, integrator))
     return ident
+
+
+class _Problem(NamedTuple):
+    """The least-squares problem: compiled `res_fn(z, plant, data, *extra)` and `jac_fn`, their
+    data, the start and boxes on their `z`, and the segment plans (multiple shooting only)."""
+
+    res_fn: object
+    jac_fn: object
+    data: tuple
+    z0: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    extra: tuple
+    plans: tuple = ()
+
+
+def _problem(solver, lay, metas, recordings, start_plant, z0, lower, upper, integrator):
+    """The compiled residual and Jacobian, their data and the start and boxes on their `z`:
+    single shooting's (`_compiled`), or multiple shooting's (`shooting.compiled`)."""
+    if solver.segment_length is None:
+        data = tuple(
+            (jnp.asarray(r.tau), jnp.asarray(r.q),
+             None if r.theta is None else jnp.asarray(r.theta))
+            for r in recordings
+        )  # fmt: skip
+        res_fn, jac_fn = _compiled(lay, metas, integrator)
+        return _Problem(res_fn, jac_fn, data, z0, lower, upper, ())
+    plans = tuple(shooting.plan(r.q.shape[0], solver.segment_length) for r in recordings)
+    seg_lay = lay._replace(n_recordings=sum(pl.n_segments for pl in plans))
+    data = tuple(
+        tuple(shooting.segment_data(pl, a) for a in (r.tau, r.q, r.theta))
+        for pl, r in zip(plans, recordings, strict=True)
+    )
+    p = lay.n_physical
+
+    def start_state(piece):
+        return _start_state(start_plant, piece, lay.rigid)
+
+    zs = np.concatenate(
+        [z0[:p]] + [shooting.start_states(start_state, r, pl) for r, pl in zip(recordings, plans)]
+    )
+    # Each recording's first segment starts from single shooting's start.
+    col = p
+    for i, pl in enumerate(plans):
+        zs[col : col + lay.state_size] = z0[p + i * lay.state_size : p + (i + 1) * lay.state_size]
+        col += pl.n_segments * lay.state_size
+    n_states = zs.size - p
+    lo = np.concatenate([lower[:p], np.full(n_states, -np.inf)])
+    hi = np.concatenate([upper[:p], np.full(n_states, np.inf)])
+    res_fn, jac_fn = shooting.compiled(seg_lay, metas, plans, integrator)
+    w = (jnp.asarray(float(solver.continuity_weight)),)
+    return _Problem(res_fn, jac_fn, data, zs, lo, hi, w, plans)
+
+
+def _multistart(solver, lay, plant, start, zs0, lo, hi, jac_fn, options, plant_data, data, extra):
+    """The best start after all LM runs in one vmapped program, and the summary of the runs."""
+    p = lay.n_physical
+    if isinstance(solver.starts, int):
+        phys = multistart.draw(lay, zs0, lo, hi, solver.starts, solver.key, solver.spread)
+    else:
+        phys = np.stack([parameters.start_values(plant, lay, {**start, **d})
+                         for d in solver.starts])  # fmt: skip
+    Z0 = np.tile(zs0, (phys.shape[0], 1))
+    Z0[:, :p] = phys
+    z, cost, conv, its = multistart.run(jac_fn, Z0, lo, hi, options or lm.Options(),
+                                        plant_data, data, extra)  # fmt: skip
+    chosen = multistart.best(cost, conv)
+    return z[chosen], multistart.summary(lay, Z0, z, cost, conv, its, chosen)
 
 
 def _forward_differences(res, z):

@@ -9,6 +9,7 @@ applied, so it is not clipped at the torque limit (a tendon plant clips its moto
 closed loop's, `sim.loop.chunked_scan`), pure: jit-, vmap- and jacfwd-able in the plant.
 
     q, theta = response.angles(plant, state0, tau, dt, substeps)      # (N, n), (N, m)
+    end, states = response.run(plant, state0, tau, dt, substeps)    # whole states, t_N
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from ..dynamics.plants import PlantState
 from ..dynamics.tendons import TendonState
 from ..sim.loop import chunked_scan
 
-__all__ = ["angles", "initial_state", "state_type"]
+__all__ = ["angles", "initial_state", "run", "state_type"]
 
 
 def state_type(plant):
@@ -102,3 +103,23 @@ def angles(
 
     _, (q, theta) = chunked_scan(body, state0, n_samples)
     return q, theta
+
+
+def run(plant, state0, tau, dt: float, substeps: int, integrator: str = "rk4", rigid: bool = False):
+    """`(state at t_N, states at t_0..t_N-1)`: the whole state (`PlantState`/`TendonState`,
+    leaves (N, n) / (N, m)) at every sample and after the last sample's torque (every row of
+    `tau` used). Multiple shooting compares a segment's end with the next one's initial state.
+    The steps of `angles` (the same numbers), with the velocities stacked too."""
+    step = _stepper(plant, integrator, rigid)
+    h = dt / substeps
+
+    def body(st, k):
+        u = tau[k]
+
+        def sub(s_, _):
+            return step(s_, u, h), None
+
+        new, _ = jax.lax.scan(sub, st, None, length=substeps)
+        return new, st
+
+    return chunked_scan(body, state0, tau.shape[0])

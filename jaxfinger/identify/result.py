@@ -56,6 +56,8 @@ class Identification:
     wall_time_s: float  # the LM loop (compilation included on a first call)
     substeps: int
     integrator: str
+    starts: tuple = ()  # several starts: per start {"start", "value", "cost", "converged", ...}
+    continuity_gap: float | None = None  # multiple shooting: the largest gap at the solution
 
     @classmethod
     def build(
@@ -131,6 +133,10 @@ class Identification:
     def with_validation(self, rms: dict) -> Identification:
         return dataclasses.replace(self, validation_rms=dict(rms))
 
+    def with_solver_report(self, starts: tuple, gap: float | None) -> Identification:
+        """The summary of several starts and the continuity gap of multiple shooting."""
+        return dataclasses.replace(self, starts=tuple(starts), continuity_gap=gap)
+
     def as_dict(self) -> dict:
         """The `identified.json` record (JSON-safe via `provenance.to_jsonable`)."""
         return {
@@ -163,6 +169,8 @@ class Identification:
             "wall_time_s": self.wall_time_s,
             "substeps": self.substeps,
             "integrator": self.integrator,
+            **({"starts": list(self.starts)} if self.starts else {}),
+            **({} if self.continuity_gap is None else {"continuity_gap": self.continuity_gap}),
         }
 
     def save(self, out: str | os.PathLike) -> list[str]:
