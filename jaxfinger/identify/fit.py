@@ -261,9 +261,9 @@ def _problem(solver, lay, metas, recordings, start_plant, z0, lower, upper, inte
     def start_state(piece):
         return _start_state(start_plant, piece, lay.rigid)
 
-    zs = np.concatenate(
-        [z0[:p]] + [shooting.start_states(start_state, r, pl) for r, pl in zip(recordings, plans)]
-    )
+    pieces = [shooting.start_states(start_state, r, pl) for r, pl in
+              zip(recordings, plans, strict=True)]  # fmt: skip
+    zs = np.concatenate([z0[:p], *pieces])
     # Each recording's first segment starts from single shooting's start.
     col = p
     for i, pl in enumerate(plans):

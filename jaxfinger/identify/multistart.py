@@ -63,9 +63,7 @@ def _step(jac, options, lower, upper, carry):
     predicted = -(g @ step + 0.5 * step @ A @ step)
     rho = jnp.where(predicted > 0, (cost - cost_new) / jnp.where(predicted > 0, predicted, 1), -1)
     accept = ok & (rho > 1e-4) & ~orth
-    small_step = jnp.linalg.norm(step) <= options["xtol"] * (
-        jnp.linalg.norm(z) + options["xtol"]
-    )
+    small_step = jnp.linalg.norm(step) <= options["xtol"] * (jnp.linalg.norm(z) + options["xtol"])
     small_gain = cost - cost_new <= options["ftol"] * cost
     lam_acc = lam * jnp.maximum(options["shrink"], 1 - (2 * rho - 1) ** 3)
     lam_rej = lam * nu
