@@ -315,3 +315,73 @@ def test_a_second_fit_of_the_same_shapes_compiles_nothing(experiment):
     other = plant._replace(link_damping=plant.link_damping * 2)  # another plant, same shapes
     jf.identify(other, _noisy(experiment, 12), free=free)
     assert (res_fn._cache_size(), jac_fn._cache_size()) == sizes == (1, 1)
+
+
+def test_solver_options_of_shooting_and_starts_are_checked():
+    with pytest.raises(ValueError, match="segment_length must be an int >= 10"):
+        jf.identify.Solver(segment_length=5)
+    with pytest.raises(ValueError, match="continuity_weight must be finite and > 0"):
+        jf.identify.Solver(segment_length=50, continuity_weight=0.0)
+    with pytest.raises(ValueError, match="random starts need an explicit key"):
+        jf.identify.Solver(starts=3)
+    with pytest.raises(ValueError, match=r"starts must be in \[1, 1024\]"):
+        jf.identify.Solver(starts=0)
+    with pytest.raises(ValueError, match="starts must be a count"):
+        jf.identify.Solver(starts=["tendon_stiffness"])
+
+
+def test_segments_cover_every_sample_once():
+    from jaxfinger.identify import shooting
+
+    for n, length in ((500, 100), (537, 100), (99, 100), (250, 120)):
+        pl = shooting.plan(n, length)
+        rows = (pl.starts[:, None] + np.arange(pl.padded)[None, :]).ravel()[pl.valid()]
+        np.testing.assert_array_equal(rows, np.arange(n))
+        assert pl.padded < 2 * length or pl.n_segments == 1
+
+
+@pytest.mark.slow
+def test_multiple_shooting_recovers_the_truth_and_agrees_with_single_shooting(experiment):
+    # The record drifts (open loop from 0.6 rad, the finger moves to ~1.2 rad in 0.5 s).
+    plant, true = experiment[:2]
+    rec = _noisy(experiment, 13, theta=True)
+    assert np.ptp(rec.q) > 0.4
+    single = jf.identify(plant, rec, free=FREE)
+    multi = jf.identify(plant, rec, free=FREE, solver=jf.identify.Solver(segment_length=100))
+    assert multi.converged and single.continuity_gap is None
+    assert multi.continuity_gap < 1e-7  # rad: the segments join up
+    for name in FREE:
+        truth = np.asarray(getattr(true, name))
+        assert np.all(np.abs(multi.values[name] - truth) < 3 * multi.std[name]), name
+        assert np.all(np.abs(multi.values[name] - single.values[name]) < 0.1 * single.std[name])
+        np.testing.assert_allclose(multi.std[name], single.std[name], rtol=0.05)
+    assert multi.rms["q"] == pytest.approx(single.rms["q"], rel=0.02)
+    assert set(multi.rms) == {"q", "theta"}
+    np.testing.assert_allclose(multi.fitted[0]["q"], single.fitted[0]["q"], rtol=0, atol=1e-6)
+    assert len(multi.initial_states) == 1 and multi.covariance.shape == single.covariance.shape
+
+
+@pytest.mark.slow
+def test_several_starts_in_one_program_return_the_best_of_the_runs_one_by_one(experiment):
+    plant = experiment[0]
+    rec = _noisy(experiment, 14).segment(0, 300)
+    k, c = np.asarray(plant.tendon_stiffness), np.asarray(plant.link_damping)
+    starts = [{}, {"tendon_stiffness": 0.05 * k, "link_damping": 0.1 * c}, {"link_damping": 2 * c}]
+    alone = [jf.identify(plant, rec, free=FREE, start=d).history[-1] for d in starts]
+    ident = jf.identify(plant, rec, free=FREE, solver=jf.identify.Solver(starts=starts))
+    costs = np.array([s["cost"] for s in ident.starts])
+    assert len(ident.starts) == 3 and sum(s["best"] for s in ident.starts) == 1
+    assert ident.starts[int(np.argmin(costs))]["best"]
+    assert ident.history[-1] <= min(alone) * (1 + 1e-9)
+    assert np.min(costs) <= min(alone) * (1 + 1e-6)  # the vmapped runs reach the host loop's
+    for run, cost in zip(ident.starts, alone, strict=True):
+        if run["converged"] and cost < 2 * min(alone):
+            assert run["cost"] == pytest.approx(cost, rel=1e-6)
+    assert len(ident.as_dict()["starts"]) == 3
+    # Random starts: reproducible from the key, the given start first.
+    solver = jf.identify.Solver(starts=3, key=jax.random.key(1))
+    a = jf.identify(plant, rec, free=FREE, solver=solver)
+    b = jf.identify(plant, rec, free=FREE, solver=solver)
+    assert [s["start"] for s in a.starts] == [s["start"] for s in b.starts]
+    assert a.starts[0]["start"][0] == pytest.approx(float(k[0]))
+    assert len({tuple(s["start"]) for s in a.starts}) == 3

@@ -7,7 +7,8 @@
 
 One concept per module: `recording` (the data and its files), `response` (the open-loop
 simulation of a recording), `parameters` (the free fields, their transforms, the initial
-states), `lm` (Levenberg–Marquardt), `solver` (`Solver`: the Jacobian, LM rules, progress),
+states), `lm` (Levenberg–Marquardt), `solver` (`Solver`: the Jacobian, LM rules, progress,
+shooting, starts), `shooting` (multiple shooting), `multistart` (several starts, one program),
 `uncertainty` (covariance, identifiability), `fit` (`identify`), `result` (`Identification`
 and its files), `excitation` (a multisine to record).
 
