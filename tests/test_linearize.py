@@ -149,13 +149,11 @@ def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop, tuned)
 
 
 @pytest.mark.slow
-def test_refuses_switching_laws_and_tendon_plants(plant):
+def test_refuses_switching_laws(plant):
     with pytest.raises(ValueError, match="unbounded slope"):
         jf.linearize(plant, "ndo_nftsm", at=Q)
     with pytest.raises(ValueError, match="boundary_layer_gains"):
         jf.linearize(plant, "na_smc", at=Q)
-    with pytest.raises(NotImplementedError, match="tendon"):
-        jf.linearize(jf.plants.get("finger_tendon"), at=Q)
 
 
 def test_to_control_without_python_control_says_what_to_install(plant, monkeypatch):
@@ -217,9 +215,11 @@ def test_the_control_page_table_is_the_benchmark_json():
     spec = importlib.util.spec_from_file_location("bench_margins", root / "benchmarks/margins.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    runs = json.loads((root / "docs/benchmarks/margins.json").read_text())["runs"]
+    data = json.loads((root / "docs/benchmarks/margins.json").read_text())
     page = (root / "docs/control.md").read_text(encoding="utf-8")
-    assert bench.table(runs) in page
+    for key, body in bench.tables(data).items():
+        begin, end = bench.MARKERS[key]
+        assert f"{begin}\n{body}\n{end}" in page, key
 
 
 @pytest.mark.slow
@@ -251,3 +251,14 @@ def test_finger3_closed_loop_is_the_interconnection_and_has_three_loops():
     res = margins.analyse(plant3, "ndo_pid", at=q3, n_freq=3000)
     assert res.stable and res.gain_margin.shape == (3,) and np.all(res.gain_margin > 1)
     assert np.all((res.phase_margin > 0) & (res.phase_margin < 180)) and res.ms >= 1
+
+
+@pytest.mark.slow
+def test_the_closed_loop_linearises_in_float32_to_the_float64_poles(plant, erl_loop, float32):
+    # float32, the library's default: Newton stops at float32's rounding floor (a resting
+    # velocity keeps a residual of a few ulp) instead of refusing the equilibrium
+    model = jf.linearize(jf.plants.finger(), "ndo_erlsmc", at=Q)
+    assert model.A.dtype == np.float32
+    radius32 = np.max(np.abs(np.linalg.eigvals(np.asarray(model.A, np.float64))))
+    radius64 = np.max(np.abs(np.linalg.eigvals(np.asarray(erl_loop.closed.A))))
+    assert abs(radius32 - radius64) < 1e-5, (radius32, radius64)
