@@ -490,3 +490,24 @@ def test_pure_cost_is_one_program_for_every_plant_and_scenario():
     assert float(bound(gains)) == pytest.approx(values[1], rel=1e-12)
     with pytest.raises(ValueError, match="resolved"):
         jf.make_cost(ctrl, jf.SimConfig(t_final=0.2))
+
+
+def test_a_plant_unstable_at_rest_gets_substeps_instead_of_a_hang():
+    # the spring rest at 1.5 rad with no spring: gravity tips the resting link over (a real
+    # eigenvalue of +0.53 1/s); every step then grows by about exp(0.53 h), and the substep
+    # search must accept that growth instead of searching forever for a radius <= 1
+    plant = jf.plants.finger()
+    plant = plant._replace(
+        spring_rest=jnp.full_like(plant.spring_rest, 1.5),
+        spring_stiffness=jnp.zeros_like(plant.spring_stiffness),
+    )
+    growth = float(np.max(jf.stability.plant_eigenvalues(plant).real))
+    assert growth > 0.1
+    n = jf.stability.recommended_substeps(plant, 1e-3)
+    assert n == 1
+    radius = jf.stability.step_spectral_radius(plant, 1e-3, "rk4")
+    assert 1.0 < radius <= np.exp(growth * 1e-3) * (1 + 1e-6)
+    assert jf.SimConfig(t_final=0.1).resolve(plant).substeps == 1
+    assert jf.stability.step_is_stable(plant, 1e-3, "rk4")
+    # a step that grows faster than its plant is still refused
+    assert not jf.stability.step_is_stable(stiff_tendon_plant(), 1e-3, "rk4")

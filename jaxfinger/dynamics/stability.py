@@ -23,6 +23,7 @@ __all__ = [
     "minimum_stable_substeps",
     "plant_eigenvalues",
     "recommended_substeps",
+    "step_is_stable",
     "step_spectral_radius",
 ]
 
@@ -86,13 +87,29 @@ def step_spectral_radius(plant: Plant, h: float, integrator: str, rigid: bool = 
     return float(np.max(np.abs(np.linalg.eigvals(np.asarray(jac, dtype=float)))))
 
 
+def step_is_stable(plant: Plant, h: float, integrator: str, rigid: bool = False, lam=None) -> bool:
+    """Whether one linearised integrator step of size `h` grows no faster than the plant.
+
+    Spectral radius `<= 1` for a plant stable at rest; for one unstable at rest (a mode with
+    `Re lambda > 0`, e.g. a spring rest that lifts the link above the horizontal) the
+    continuous motion grows by `exp(max Re lambda h)` a step, and the step may grow as much (to
+    a float32 Jacobian's rounding), not more. `lam`: `plant_eigenvalues(plant, rigid)` if known.
+    """
+    radius = step_spectral_radius(plant, h, integrator, rigid)
+    if radius <= 1.0 + 1e-9:
+        return True
+    growth = float(np.max((plant_eigenvalues(plant, rigid) if lam is None else lam).real))
+    return growth > 0.0 and radius <= math.exp(growth * h) * (1.0 + 1e-6)
+
+
 def recommended_substeps(plant: Plant, dt: float, integrator: str = "rk4", rigid=False) -> int:
     """Smallest stable substep count resolving the plant's oscillatory modes accurately.
 
     With `lambda` the eigenvalues of the plant linearised at rest: `|lambda| h <=
     ACCURACY_TARGET` for oscillatory modes (the tendon resonance), `|lambda| h <=
     REAL_MODE_LIMIT` for real (overdamped) modes, whose fast transients need stability, not
-    accuracy; then the linearised step must have spectral radius <= 1. The default finger at
+    accuracy; then the linearised step must have spectral radius <= 1 (at most
+    `exp(max Re lambda h)` for a plant unstable at rest). The default finger at
     1 ms needs 1 RK4 substep, `finger3()` 8 (its distal tendon damping mode, 1.5e4 1/s).
     """
     lam = plant_eigenvalues(plant, rigid)
@@ -103,8 +120,13 @@ def recommended_substeps(plant: Plant, dt: float, integrator: str = "rk4", rigid
     if np.any(~oscillatory):
         needs.append(np.max(np.abs(lam[~oscillatory])) / integrators.REAL_MODE_LIMIT[integrator])
     substeps = max(1, math.ceil(max(needs) * dt - 1e-9))
-    while step_spectral_radius(plant, dt / substeps, integrator, rigid) > 1.0 + 1e-9:
+    while not step_is_stable(plant, dt / substeps, integrator, rigid, lam):
         substeps += 1
+        if substeps > 100_000:
+            raise ValueError(
+                "plant: no stable substep count below 100000 at dt = "
+                f"{dt} s (its fastest mode is {np.max(np.abs(lam)):.3g} 1/s: check it)"
+            )
     return substeps
 
 
@@ -113,9 +135,10 @@ def minimum_stable_substeps(
 ) -> int:
     """Smallest substep count (searching up from `start`) whose linearised step is stable."""
     n = start
-    while step_spectral_radius(plant, dt / n, integrator, rigid) > 1.0 + 1e-9 and n < 1_000_000:
+    lam = plant_eigenvalues(plant, rigid)
+    while not step_is_stable(plant, dt / n, integrator, rigid, lam) and n < 1_000_000:
         n = max(n + 1, int(n * 1.25))
     lo = max(1, n // 2)
-    while lo < n and step_spectral_radius(plant, dt / lo, integrator, rigid) > 1.0 + 1e-9:
+    while lo < n and not step_is_stable(plant, dt / lo, integrator, rigid, lam):
         lo += 1
     return lo

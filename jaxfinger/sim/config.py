@@ -173,8 +173,8 @@ class SimConfig:
 
     def _check_stable(self, plant: Plant, rigid: bool) -> None:
         dt, n, integrator = self.dt, self.substeps, self.integrator
-        radius = stability.step_spectral_radius(plant, dt / n, integrator, rigid)
-        if radius > 1.0 + 1e-9:
+        if not stability.step_is_stable(plant, dt / n, integrator, rigid):
+            radius = stability.step_spectral_radius(plant, dt / n, integrator, rigid)
             needed = stability.minimum_stable_substeps(plant, dt, integrator, rigid, n)
             recommended = stability.recommended_substeps(plant, dt, integrator, rigid)
             raise UnstableError(
