@@ -18,6 +18,7 @@ import re
 import subprocess
 import sys
 import time
+import tomllib
 
 COMMANDS = {
     "fast": [sys.executable, "-m", "pytest", "-q", "-m", "not slow", "-p", "no:cacheprovider"],
@@ -32,12 +33,26 @@ def _counts(tail: str) -> dict:
     return out
 
 
+def _addopts() -> str:
+    """pytest's `addopts` from pyproject.toml (the worker count of pytest-xdist among them)."""
+    try:
+        with open("pyproject.toml", "rb") as fh:
+            return tomllib.load(fh)["tool"]["pytest"]["ini_options"].get("addopts", "")
+    except (OSError, KeyError, tomllib.TOMLDecodeError):
+        return ""
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--subset", choices=sorted(COMMANDS), default="fast")
     p.add_argument("--repeat", type=int, default=1, help="runs in a row (default 1)")
     p.add_argument("--out", default="docs/benchmarks/test_suite.json")
     p.add_argument("--log", default=None, help="also write each run's whole output here")
+    p.add_argument(
+        "--setting",
+        default="a working tree of the development machine, its packages installed",
+        help="where it ran (e.g. a clean clone), recorded as given",
+    )
     args = p.parse_args(argv)
     runs = []
     for i in range(args.repeat):
@@ -73,7 +88,8 @@ def main(argv=None) -> int:
     entry = {
         "command": " ".join(["python", *COMMANDS[args.subset][1:]]),
         "script": " ".join(["python", "benchmarks/test_suite.py", *(argv or sys.argv[1:])]),
-        "setting": "a working tree of the development machine, its packages installed",
+        "setting": args.setting,
+        "addopts": _addopts(),
         "date": datetime.date.today().isoformat(),
         "commit": commit,
         "cpus": os.cpu_count(),

@@ -21,6 +21,7 @@ def stiff(tmp_path):
     return plant, path
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_simulate_runs_the_plant_of_the_file(stiff, tmp_path, capsys):
     plant, path = stiff
     out = tmp_path / "sim.npz"

@@ -80,6 +80,7 @@ def test_a_second_process_loads_the_programs_and_x64_gets_its_own_entries(tmp_pa
     assert _entries(folder) > after_first
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_the_opt_out_leaves_the_folder_empty(tmp_path):
     folder = tmp_path / "cache"
     out, _ = _child(_env(JAXFINGER_CACHE_DIR=str(folder), JAXFINGER_NO_CACHE="1"))
@@ -87,6 +88,7 @@ def test_the_opt_out_leaves_the_folder_empty(tmp_path):
     assert out["hits"] == 0 and _entries(folder) == set()
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_an_unwritable_folder_means_no_cache_and_a_working_import(tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")

@@ -38,7 +38,8 @@ def _same_bits(a, b):
     np.testing.assert_array_equal(a.view(f"u{a.itemsize}"), b.view(f"u{b.itemsize}"))
 
 
-@pytest.mark.parametrize("n", [5, 32, 40])
+# 5 (not a multiple of the device count) stays fast; 32 and 40 compile again: slow.
+@pytest.mark.parametrize("n", [5, *(pytest.param(n, marks=pytest.mark.slow) for n in (32, 40))])
 def test_the_same_bits_as_one_device_in_float64(cost, n):
     gains = _batch(n)
     out = jf.evaluate(cost, gains)
@@ -48,6 +49,7 @@ def test_the_same_bits_as_one_device_in_float64(cost, n):
     _same_bits(out, jf.evaluate(cost, gains, mesh=one))
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_the_same_bits_as_one_device_in_float32(float32):
     cost = _cost()  # float32 plant and scenario
     gains = jax.tree.map(lambda g: g.astype(np.float32), _batch(40, seed=1))

@@ -102,10 +102,11 @@ def _obs0():
 TUNED_ERL = {"c": 100.10199737548828, "k": 116.93673706054688, "K": 105.30911254882812}
 
 
-# tuned_grows: slow (a second closed-loop compile); table1_decays keeps the check fast.
+# Both slow (the closed loop's Jacobians compile for seconds; tuned_grows compiles a second one).
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "tuned",
-    [False, pytest.param(True, marks=pytest.mark.slow)],
+    [False, True],
     ids=["table1_decays", "tuned_grows"],
 )
 def test_poles_predict_the_decay_of_a_small_perturbation(plant, erl_loop, tuned):

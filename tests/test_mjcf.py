@@ -73,6 +73,7 @@ def test_exported_joint_plant_matches_mujoco(name, q0):
     np.testing.assert_allclose(q, q_mj, atol=1e-9, rtol=0)
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_to_mjcf_writes_the_file_and_serves_the_tendon_preset(tmp_path):
     path = tmp_path / "finger3.xml"
     text = jf.plants.to_mjcf("finger3", path)

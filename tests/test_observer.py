@@ -44,6 +44,7 @@ def constant_case():
     return observer_errors(jf.scenarios.constant(-5.0), t_final=1.0)
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_constant_disturbance_error_decays_at_rate_k(constant_case):
     t, err = constant_case
     for k_gain, e in zip(GAINS_K, err, strict=True):

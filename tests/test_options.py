@@ -88,6 +88,7 @@ def test_option_objects_are_checked_when_built_naming_the_option(build, match):
         build()
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_refine_old_keywords_warn_and_give_the_same_bits(tmp_path):
     ctrl = jf.controllers.get("ndo_pid")
     cost = jf.make_cost(jf.plants.finger(), ctrl, jf.scenarios.nominal(), t_final=0.1)

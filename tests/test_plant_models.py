@@ -44,6 +44,7 @@ def test_models_dispatch(tp):
         models.field_path(finger, "f_internal")
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_config_resolve_dispatches_and_rejects_mixed_models(tp):
     cfg = jf.SimConfig(t_final=0.1)
     assert cfg.resolve(tp) == tendons.resolve_config(cfg, tp)

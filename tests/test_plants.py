@@ -439,6 +439,7 @@ def test_partly_infinite_stiffness_is_refused_and_the_rigid_preset_still_simulat
     assert plants.check(unlimited) is unlimited
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_tendon_plant_fields_must_be_finite():
     import jaxfinger as jf
 

@@ -176,6 +176,7 @@ def test_no_retracing_across_chunks_or_sweeps(small):
     assert np.all(np.isfinite(again["mse"]))
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_a_sweep_point_equals_a_single_evaluation_at_its_defaults():
     """Automatic substeps: each point runs at its own plant's count, as simulate and make_cost."""
     ctrl = jf.controllers.get("ndo_pid")
@@ -542,6 +543,7 @@ def test_a_damaged_spec_is_named(tmp_path, content):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_chunks_carry_their_rows_a_copied_chunk_is_refused_a_damaged_one_recomputed(tmp_path):
     out = tmp_path / "run"
     kwargs = dict(config=CFG, metrics=("mse",), chunk_size=2, out=str(out))

@@ -33,10 +33,11 @@ PAIR2 = np.array([[0.010, -0.008, 0.0, 0.0], [0.0, 0.0, 0.007, -0.007]])  # two 
 N1 = np.array([[0.010, 0.010, 0.010, -0.010], [0.008, 0.008, 0.0, -0.006], [0.007, 0, 0, -0.004]])
 
 
-# n+1 routing: slow (a second vmapped distribution compile); its infeasible case stays fast.
+# Slow (a vmapped distribution compile per routing); the infeasible cases stay fast.
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "routing",
-    [PAIR2, pytest.param(N1, marks=pytest.mark.slow)],
+    [PAIR2, N1],
     ids=["antagonistic", "n+1"],
 )
 def test_distribution_exact_when_feasible_and_within_bounds(routing):
