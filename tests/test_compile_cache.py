@@ -98,6 +98,7 @@ def test_an_unwritable_folder_means_no_cache_and_a_working_import(tmp_path):
     assert "Traceback" not in err and "cache" not in err.lower()
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_a_folder_the_user_chose_is_left_alone(tmp_path):
     mine = tmp_path / "mine"
     code = textwrap.dedent(

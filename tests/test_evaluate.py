@@ -78,6 +78,7 @@ def test_a_second_call_neither_retraces_nor_rebuilds(cost):
     assert not np.array_equal(np.asarray(first), np.asarray(second))
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_flat_positions_of_a_search_space(cost):
     space = search_space(CTRL)  # beta, k1, K
     gains = _batch(20)

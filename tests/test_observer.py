@@ -65,6 +65,7 @@ def sine_case():
     return amplitude, omega, np.abs(err[:, steady]).max(axis=1)
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_slowly_varying_disturbance_error_is_about_l_over_k(sine_case):
     amplitude, omega, peak = sine_case
     bound = amplitude * omega / np.asarray(GAINS_K)  # L / K
@@ -75,6 +76,7 @@ def test_slowly_varying_disturbance_error_is_about_l_over_k(sine_case):
     np.testing.assert_allclose(peak[0] / peak[1], 2.0, rtol=0.1)
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_slowly_varying_disturbance_error_matches_discrete_filter(sine_case):
     """Exact steady amplitude of `d_hat_k = (1 - a) d_hat_{k-1} + a d_{k-1}`, `a = 1 - e^{-K dt}`.
 

@@ -33,6 +33,7 @@ def _pso_new(tmp_path):
     )  # fmt: skip
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_minimize_old_keywords_warn_and_give_the_same_bits(tmp_path):
     new = _pso_new(tmp_path)
     with pytest.warns(DeprecationWarning) as caught:

@@ -27,6 +27,7 @@ CTRL = jf.controllers.get("ndo_pid")
 SCEN = jf.scenarios.gaussian_noise()
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_models_dispatch(tp):
     finger = jf.plants.finger()
     assert models.n_joints(tp) == 1 and models.n_joints(tendons.finger3_tendon()) == 3

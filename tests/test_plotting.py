@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from jaxfinger import plotting
 from jaxfinger.sim.rollout import Trajectory
 
 
@@ -22,6 +21,9 @@ def _trajectory(n_joints: int, n_steps: int = 50) -> Trajectory:
 @pytest.mark.parametrize("n_joints", [1, 3])
 def test_trajectory_figures_render(n_joints, tmp_path):
     """`q_r` of joint 1 of 3 is `q_{r,1}` (`q_r_1` was a mathtext error at save time)."""
+    # Imported here: matplotlib's import costs every pytest process a second at collection.
+    from jaxfinger import plotting
+
     traj = _trajectory(n_joints)
     figures = {
         "tracking": plotting.tracking_figure({"NDO-PID": traj}),

@@ -276,6 +276,7 @@ def test_stall_stopping_stops_early_and_reports_it():
     assert not full.stopped_early and full.n_iterations_run == 50
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_stall_stopping_applies_exactly_the_documented_rule():
     ftol, window = 1e-3, 5
     res = pso.minimize(
@@ -446,6 +447,7 @@ def test_f_returning_a_non_scalar_raises():
 # -- hyperparameter sets ------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_paper_params_are_the_papers_and_reproduce_the_old_default_bit_for_bit():
     # Pei & Cheng 2025 Sec. 4: inertia 0.9 -> 0.4, c1 = 0.8, c2 = 0.5 (clamp 0.2: ours).
     assert pso.PAPER_PARAMS == (0.9, 0.4, 0.8, 0.5, 0.2)

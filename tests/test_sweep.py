@@ -463,6 +463,7 @@ def test_none_and_non_numbers_as_axis_values_are_refused():
         jf.sweep(K_AXIS, "ndo_pid", gains={"ndo_pid": {"kp": None}}, config=CFG)
 
 
+@pytest.mark.slow  # the fast subset's budget: seconds of compilation
 def test_a_config_value_that_means_nothing_for_the_plant_is_an_error_not_instability():
     tendon = jf.plants.get("finger_tendon")
     for axes in (["config.model=rigid", "config.substeps=4"], ["config.model=rigid"]):
