@@ -5,11 +5,12 @@
 
 A figure in a guide is written `<!--n:key-->2.21<!--/n-->` (units outside the marks): the
 comment pair is invisible on the site, and this script replaces what lies between with entry
-`key` of `numbers()` (built in docs/figures.py and docs/figures_performance.py), read from a
-JSON or text file a script wrote (`docs/benchmarks/*.json` from
-`benchmarks/`, `docs/sweeps/*` from `benchmarks/sweep_maps*.py`). An unknown key, or a number
-that no page uses, is an error. README.md has its own template (docs/render_readme.py), whose
-formatting helpers this script shares. Standard library only.
+`key` of `numbers()` (built in docs/figures.py, docs/figures_tuning.py and
+docs/figures_performance.py), read from a JSON or text file a script wrote
+(`docs/benchmarks/*.json` from `benchmarks/`, `docs/sweeps/*` from
+`benchmarks/sweep_maps*.py`). An unknown key, or a number that no page uses, is an error.
+README.md has its own template (docs/render_readme.py), whose formatting helpers this script
+shares. Standard library only.
 """
 
 from __future__ import annotations
@@ -34,15 +35,15 @@ def _sibling(name: str):
 
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides, formatted, keyed by its name."""
-    f, p = _sibling("figures"), _sibling("figures_performance")
+    f, t, p = _sibling("figures"), _sibling("figures_tuning"), _sibling("figures_performance")
     parts = (
         f._sweeps,
         f._sensitivities,
         f._pso_functions,
         f._refine_rule,
         f._search_boxes,
-        f._per_joint,
-        f._per_joint_reruns,
+        t._per_joint,
+        t._per_joint_reruns,
         p._first_calls,
         p._throughput,
         p._gradients,
