@@ -174,23 +174,7 @@ def refine(
     stepping, gradient, run = _options(stepping, gradient, run, legacy)
     checkpoint_path, resume, fingerprint = run.checkpoint, run.resume, run.fingerprint
     cost, data = _unbind(cost, data)
-    opts = check_options(
-        gains0,
-        space,
-        optimizer=stepping.optimizer,
-        learning_rate=stepping.learning_rate,
-        n_steps=n_steps,
-        smoothing=smoothing,
-        checkpoint_path=checkpoint_path,
-        checkpoint_every=run.every,
-        resume=resume,
-        fingerprint=fingerprint,
-        parametrization=stepping.parametrization,
-        gradient=gradient.kind,
-        smoothing_scale=_or(gradient.scale, smoothing_lib.DEFAULT_SCALE),
-        n_pairs=_or(gradient.n_pairs, smoothing_lib.DEFAULT_PAIRS),
-        key=gradient.key,
-    )
+    opts = check_options(gains0, space, stepping, gradient, run, n_steps, smoothing)
     dtype = jnp.result_type(float)
     base = as_float_gains(gains0)
     x0 = np.asarray(from_gains(space, base))
@@ -253,10 +237,6 @@ def _options(stepping, gradient, run, legacy: dict) -> tuple[Stepping, Any, Loop
     if not isinstance(run, LoopControl | None):
         raise TypeError(f"run must be a jf.LoopControl, got {type(run).__name__}")
     return stepping or Stepping(), gradient, run or LoopControl()
-
-
-def _or(value, default):
-    return default if value is None else value
 
 
 def _unbind(cost, data: tuple):

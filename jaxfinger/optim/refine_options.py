@@ -33,24 +33,20 @@ class RefineOptions(NamedTuple):
 
 
 def check_options(
-    gains0,
-    space: SearchSpace,
-    *,
-    optimizer,
-    learning_rate,
-    n_steps,
-    smoothing,
-    checkpoint_path,
-    checkpoint_every,
-    resume,
-    fingerprint,
-    parametrization,
-    gradient,
-    smoothing_scale,
-    n_pairs,
-    key,
+    gains0, space: SearchSpace, stepping, gradient, run, n_steps, smoothing
 ) -> RefineOptions:
-    """`refine`'s arguments as `RefineOptions`; a ValueError naming the first bad one."""
+    """`refine`'s arguments as `RefineOptions`; a ValueError naming the first bad one.
+
+    `stepping` is a `refine.Stepping`, `gradient` a `Autodiff`/`Smoothed`/`Auto` (scale and
+    pairs default to `smoothing.DEFAULT_SCALE`, `DEFAULT_PAIRS`), `run` a `LoopControl`.
+    """
+    optimizer, learning_rate = stepping.optimizer, stepping.learning_rate
+    parametrization, key = stepping.parametrization, gradient.key
+    checkpoint_path, checkpoint_every = run.checkpoint, run.every
+    resume, fingerprint = run.resume, run.fingerprint
+    smoothing_scale = smoothing_lib.DEFAULT_SCALE if gradient.scale is None else gradient.scale
+    n_pairs = smoothing_lib.DEFAULT_PAIRS if gradient.n_pairs is None else gradient.n_pairs
+    gradient = gradient.kind
     kind = check_optimizer(optimizer, learning_rate, gradient)
     learning_rate = DEFAULT_LEARNING_RATE if learning_rate is None else learning_rate
     optimizer = {"adam": DEFAULT_OPTIMIZER, "lbfgs": LBFGS}.get(kind, optimizer)
