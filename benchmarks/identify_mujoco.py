@@ -30,17 +30,12 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from identification import FACTORS  # noqa: E402  the same perturbed finger as its benchmark
 
 import jaxfinger as jf  # noqa: E402
 from jaxfinger.identify import response  # noqa: E402
 from jaxfinger.io import provenance  # noqa: E402
 
-FACTORS = {
-    "tendon_stiffness": 1.3,
-    "tendon_damping": 0.7,
-    "link_damping": 1.2,
-    "motor_damping": 0.8,
-}
 FREE = tuple(FACTORS)
 NOISE = 1e-4
 
