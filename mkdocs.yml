@@ -79,6 +79,8 @@ nav:
       - Reproducing the paper: reproduce.md
       - Design: design.md
       - Development: development.md
+  - Studies:
+      - studies/index.md
   - Committed runs:
       - "Finger: the paper's claims": results/claims.md
       - "Finger: tables": results/tables.md

@@ -356,3 +356,33 @@ def _search_boxes(root: Path) -> dict[str, str]:
     r = [100 * (1 - 1 / x) for x in ratios("ndo_nftsm")]
     out["boxes.nftsm_holdout"] = f"{min(r):.0f}-{max(r):.0f} % lower"
     return out
+
+
+def _run_line(rec: dict) -> str:
+    """`2026-12-17, commit cf4c9dd, load 1.4, command ...` of one provenance record."""
+    parts = [f"{rec['date']}, commit `{rec['commit']}`"]
+    if rec.get("load") is not None:
+        parts.append(f"load {rec['load']:.1f} at its start")
+    if rec.get("command"):
+        parts.append(f"`{rec['command']}`")
+    return ", ".join(parts)
+
+
+def _runs(root: Path) -> dict[str, str]:
+    """`run.<folder>.<stem>`: where each data file came from (docs/benchmarks/provenance.json,
+    written by docs/provenance.py), and `studies.data_files`, the table of all of them."""
+    records = _json(root, "docs/benchmarks/provenance.json")
+    out = {}
+    for rel, rec in records.items():
+        out["run." + rel.rsplit(".", 1)[0].replace("/", ".")] = _run_line(rec)
+    rows = [
+        [f"`docs/{rel}`", rec["date"] or "", f"`{rec['commit']}`", _cmd(rec)]
+        for rel, rec in records.items()
+    ]
+    head = ["file", "committed", "commit", "written by"]
+    out["studies.data_files"] = "\n" + _table(head, rows) + "\n"
+    return out
+
+
+def _cmd(rec: dict) -> str:
+    return f"`{rec['command']}`" if rec.get("command") else "not recorded in the file"

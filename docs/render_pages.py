@@ -48,6 +48,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         p._throughput,
         p._gradients,
         p._chain_pso_scaling,
+        f._runs,
     )
     out: dict[str, str] = {}
     for part in parts:
@@ -56,7 +57,8 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
 
 
 def pages(root: Path = ROOT) -> list[Path]:
-    return sorted((root / "docs").glob("*.md"))
+    """The guides (`docs/*.md`) and the study pages (`docs/studies/*.md`)."""
+    return sorted((root / "docs").glob("*.md")) + sorted((root / "docs" / "studies").glob("*.md"))
 
 
 def render_page(text: str, values: dict[str, str], name: str = "page") -> str:
@@ -75,7 +77,8 @@ def render(root: Path = ROOT) -> dict[Path, str]:
         text = path.read_text(encoding="utf-8")
         used |= {m[0] for m in _MARK.findall(text)}
         out[path] = render_page(text, values, path.name)
-    unused = sorted(values.keys() - used)
+    # `run.<file>` (where a data file came from) is there for any page to cite
+    unused = sorted(k for k in values.keys() - used if not k.startswith("run."))
     if unused:
         raise KeyError(f"numbers() has figures that no page marks: {unused}")
     return out
@@ -88,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     stale = []
     for path, text in render().items():
         if path.read_text(encoding="utf-8") != text:
-            stale.append(path.name)
+            stale.append(path.relative_to(ROOT / "docs").as_posix())
             if not args.check:
                 path.write_text(text, encoding="utf-8")
     if args.check and stale:

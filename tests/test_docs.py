@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import json
 import os
 import re
 import shutil
@@ -106,7 +107,6 @@ def test_every_number_placeholder_has_data_and_every_datum_a_placeholder(tmp_pat
 
 
 def test_a_changed_benchmark_changes_the_readme(tmp_path):
-    import json
 
     render = _render_module()
     (tmp_path / "docs").mkdir()
@@ -132,11 +132,22 @@ def test_the_guides_figures_are_what_the_data_render_now():
     assert not stale, f"stale figures in {stale}: run python docs/render_pages.py"
 
 
+def test_every_data_file_the_pages_may_cite_has_its_provenance():
+    spec = importlib.util.spec_from_file_location("provenance", DOCS / "provenance.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    records = json.loads((DOCS / "benchmarks" / "provenance.json").read_text(encoding="utf-8"))
+    missing = sorted(set(module.data_files(ROOT)) - set(records))
+    assert not missing, f"no provenance for {missing}: run python docs/provenance.py"
+    assert all(r["date"] and r["commit"] for r in records.values())
+
+
 def _copy_data(tmp_path):
     for sub in ("benchmarks", "results", "sweeps"):
         shutil.copytree(DOCS / sub, tmp_path / "docs" / sub)
-    for page in DOCS.glob("*.md"):
-        shutil.copy(page, tmp_path / "docs" / page.name)
+    for page in [*DOCS.glob("*.md"), *DOCS.glob("studies/*.md")]:
+        (tmp_path / "docs" / page.relative_to(DOCS)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(page, tmp_path / "docs" / page.relative_to(DOCS))
 
 
 def test_a_guide_figure_with_no_data_or_data_with_no_figure_is_an_error(tmp_path):
@@ -153,7 +164,6 @@ def test_a_guide_figure_with_no_data_or_data_with_no_figure_is_an_error(tmp_path
 
 
 def test_a_changed_benchmark_changes_the_guide(tmp_path):
-    import json
 
     render = _pages_module()
     _copy_data(tmp_path)
@@ -319,3 +329,38 @@ def test_the_api_pages_show_examples_as_code_and_sphinx_roles_as_names():
         '(N, n) rad, "#" in strings kept'
     )
     assert module._trailing_comment('    label: str = "a # b"') is None
+
+
+# --- the study pages hold no hand-copied figure ----------------------------------------------
+
+_NUMBER = re.compile(r"(?<![\w.`/-])[-+−]?\d[\d,.]*(?:e[-+]?\d+)?(?![\w`/])")
+_NUMBERED_NAME = re.compile(
+    r"\b(?:eq|eqs|Table|Tables|Sec|Fig|Figs)\.?\s*\(?\d+(?:[-–,]\s*\d+)*\)?"
+)
+
+
+def hand_figures(text: str) -> list[str]:
+    """The numbers of a study page that no `<!--n:...-->` mark inserted: outside marks, code
+    blocks, code spans, headings, link targets and numbered names (`eq. 38`, `Table 1`)."""
+    text = re.sub(r"<!--n:[a-z0-9_.]+-->.*?<!--/n-->", " ", text, flags=re.S)
+    text = re.sub(r"^```.*?^```", " ", text, flags=re.S | re.M)
+    text = re.sub(r"<!--.*?-->", " ", text, flags=re.S)
+    text = re.sub(r"`[^`\n]*`", " ", text)
+    text = re.sub(r"\]\([^)]*\)", "]", text)
+    text = re.sub(r"^#.*$", " ", text, flags=re.M)
+    text = _NUMBERED_NAME.sub(" ", text)
+    return _NUMBER.findall(text)
+
+
+def test_the_hand_figure_finder_finds_them():
+    page = "# Step 2\nIt took 3.5 s (`--seeds 5`), eq. 38, <!--n:a.b-->1.2<!--/n--> and 4e-3.\n"
+    assert hand_figures(page) == ["3.5", "4e-3"]
+
+
+def test_no_study_page_holds_a_figure_its_data_did_not_insert():
+    found = {
+        page.name: figures
+        for page in sorted((DOCS / "studies").glob("*.md"))
+        if (figures := hand_figures(page.read_text(encoding="utf-8")))
+    }
+    assert not found, f"hand-written figures on study pages (mark them from data): {found}"
