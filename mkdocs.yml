@@ -87,11 +87,11 @@ nav:
       - "Tendon finger: the paper's claims": results_tendon/claims.md
       - "Tendon finger: tables": results_tendon/tables.md
   - Notebooks:
-      - Quick start: notebooks/00_quickstart.ipynb
-      - PSO tuning: notebooks/01_pso_tuning.ipynb
-      - Gradient refinement: notebooks/02_gradient_refinement.ipynb
-      - Sweeps: notebooks/03_sweeps.ipynb
-      - Identification: notebooks/04_identification.ipynb
+      - jaxfinger quick start: notebooks/00_quickstart.ipynb
+      - PSO tuning of the controller gains: notebooks/01_pso_tuning.ipynb
+      - Gradient refinement through the rollout: notebooks/02_gradient_refinement.ipynb
+      - "Parameter sweeps, stability maps and sensitivities": notebooks/03_sweeps.ipynb
+      - "System identification: identify, tune, validate": notebooks/04_identification.ipynb
   - API reference:
       - api/index.md
       - jaxfinger.dynamics: api/dynamics.md
