@@ -142,3 +142,16 @@ def test_first_call_smoke(tmp_path):
     assert out.exists() and data["summary"]["simulate"]["warm"] > 0
     rows = data["first_calls"]["simulate"]
     assert rows["cold"][0]["cache"] and rows["warm"][0]["cache"]
+
+
+def test_page_facts_writes_what_is_committed(tmp_path):
+    """benchmarks/page_facts.py, run in full into tmp, gives the committed facts (float64)."""
+    from test_page_facts import assert_same
+
+    out = tmp_path / "page_facts.json"
+    assert _load("page_facts").main(["--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["command"].startswith("python benchmarks/page_facts.py") and data["environment"]
+    committed = json.loads((BENCH.parent / "docs/benchmarks/page_facts.json").read_text())
+    assert_same(data["facts"], committed["facts"])
+    assert_same(committed["facts"], data["facts"])
