@@ -112,6 +112,8 @@ def joint_facts(slow: bool = True) -> dict:
     out["finger"]["formula_hz"] = math.sqrt(ks * (1 / j + 1 / m)) / (2 * math.pi)
     g0, b = out["finger"]["gravity_q0"][0], out["finger"]["damping_total"][0]
     out["finger"]["gravity_speed"] = g0 / b
+    kp = float(jf.controllers.get("ndo_pid").default_gains.kp)
+    out["finger"]["pid_kp_over_jbar"] = kp / out["finger"]["jbar"][0]
     return out
 
 

@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     data = {
         "command": " ".join(["python benchmarks/tendon_study.py", *argv]).strip(),
         "environment": environment(),
-        "loadavg_before": list(uptime_before),
+        "load_average_at_start": list(uptime_before),
         "wall_s": time.perf_counter() - start,
         "rows": rows,
         "grasp": grasp,
