@@ -81,6 +81,8 @@ nav:
       - Development: development.md
   - Studies:
       - studies/index.md
+      - "The tendon finger": studies/tendons.md
+      - "The paper's experiments": studies/paper_results.md
   - Committed runs:
       - "Finger: the paper's claims": results/claims.md
       - "Finger: tables": results/tables.md

@@ -53,6 +53,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
     out: dict[str, str] = {}
     for part in parts:
         out.update(part(root))
+    out.update(_sibling("figures_pages").numbers(root))  # model, tendons, reproduce, studies
     return out
 
 

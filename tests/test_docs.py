@@ -143,7 +143,7 @@ def test_every_data_file_the_pages_may_cite_has_its_provenance():
 
 
 def _copy_data(tmp_path):
-    for sub in ("benchmarks", "results", "sweeps"):
+    for sub in ("benchmarks", "results", "results_tendon", "sweeps"):
         shutil.copytree(DOCS / sub, tmp_path / "docs" / sub)
     for page in [*DOCS.glob("*.md"), *DOCS.glob("studies/*.md")]:
         (tmp_path / "docs" / page.relative_to(DOCS)).parent.mkdir(parents=True, exist_ok=True)
