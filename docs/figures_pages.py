@@ -296,10 +296,25 @@ def _readme_table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
+def _cli(root: Path) -> dict[str, str]:
+    """docs/cli.md: benchmarks/first_call.py (first_call.json), benchmarks/scaling.py."""
+    fc = _json(root, "docs/benchmarks/first_call.json")["first_calls"]
+    imports = [r["import_jaxfinger_s"] for step in fc.values() for rs in step.values() for r in rs]
+    out = {"cli.import_s": _span(imports, lambda x: f"{x:.2f}")}
+    for kind in ("cold", "warm"):
+        out[f"cli.cache_{kind}"] = _span(
+            [r["process_s"] for r in fc["simulate"][kind]], lambda x: f"{x:.1f}"
+        )
+    load = _json(root, "docs/benchmarks/scaling.json")["load_average"]
+    out["cli.scaling_load"] = f"{load[0]:.1f}"
+    return out
+
+
 def numbers(root: Path) -> dict[str, str]:
     """Every figure of this module's pages (docs/render_pages.numbers() adds them)."""
     out: dict[str, str] = {}
     r = _sibling("figures_results")
-    for part in (_model, _tendon_facts, _tendon_study, r.results_tendon, r.results, r.corrections):
+    parts = (_model, _tendon_facts, _tendon_study, _cli, r.results_tendon, r.results, r.corrections)
+    for part in parts:
         out.update(part(root))
     return out
