@@ -83,6 +83,7 @@ nav:
       - studies/index.md
       - "The tendon finger": studies/tendons.md
       - "The paper's experiments": studies/paper_results.md
+      - "Sweeps": studies/sweeps.md
   - Committed runs:
       - "Finger: the paper's claims": results/claims.md
       - "Finger: tables": results/tables.md

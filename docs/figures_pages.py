@@ -310,11 +310,58 @@ def _cli(root: Path) -> dict[str, str]:
     return out
 
 
+def _axis(spec: str) -> str:
+    """`NAME=log:1.0:1000.0:16` -> `1-1000`; `NAME=0.0005,...,0.01` (s) -> `0.5-10` (ms)."""
+    name, values = spec.split("=")
+    if values.startswith(("lin:", "log:")):
+        lo, hi = (float(x) for x in values.split(":")[1:3])
+    else:
+        xs = [1e3 * float(x) for x in values.split(",")]  # config.dt, s -> ms
+        lo, hi = min(xs), max(xs)
+    return f"{lo:g}-{hi:g}"
+
+
+def _sweep_study(root: Path) -> dict[str, str]:
+    """docs/studies/sweeps.md: the settings and goals of docs/sweeps/maps.json and
+    docs/benchmarks/sweep.json (their figures: docs/figures.py `_sweeps`)."""
+    m = _json(root, "docs/sweeps/maps.json")
+    maps = m["maps"]
+    out = {"sstudy.t_final": f"{m['t_final']:g}", "sstudy.n": str(m["n"])}
+    stiff, k = maps["stiffness_x_K"]["axes"]
+    out["sstudy.axis_stiffness"] = _axis(stiff)
+    out["sstudy.axis_k"] = _axis(k)
+    out["sstudy.k_max"] = _axis(k).split("-")[1]
+    out["sstudy.axis_gamma1"] = _axis(maps["stiffness_x_gamma1_na_smc"]["axes"][1])
+    out["sstudy.axis_dt"] = _axis(maps["period_x_stiffness"]["axes"][0])
+    inertia, noise = maps["inertia_x_noise"]["axes"]
+    out["sstudy.axis_inertia"] = _axis(inertia)
+    out["sstudy.axis_noise"] = _axis(noise)
+    facts = _json(root, "docs/benchmarks/page_facts.json")["facts"]["joint"]
+    out["sstudy.torque_limit"] = f"{facts['finger']['torque_limit'][0]:g}"
+    s = _json(root, "docs/benchmarks/sweep.json")
+    e, st, c = s["sweep_vs_engine"], s["stream"], s["compile_two_static_axes"]
+    out["sstudy.devices"] = str(e["devices"])
+    out["sstudy.goal_ratio"] = f"{e['goal_sweep_over_bare']:g}"
+    out["sstudy.t_sweep"] = f"{e['t_final_s']:g}"
+    out["sstudy.substeps"] = str(e["substeps"])
+    out["sstudy.goal_map_s"] = f"{e['goal_map_after_compilation_s']:g}"
+    met = e["map_100x100_K_x_noise_after_compilation_s"] <= e["goal_map_after_compilation_s"]
+    out["sstudy.map_met"] = "yes" if met else "no"
+    out["sstudy.stream_rollouts"] = f"{st['rollouts']:,}"
+    out["sstudy.goal_rss"] = f"{st['goal_maxrss_mib']:,}"
+    out["sstudy.stream_met"] = "yes" if st["met"] else "no"
+    out["sstudy.goal_compile_s"] = f"{c['goal_s']:g}"
+    out["sstudy.compile_met"] = "yes" if c["met"] else "no"
+    out["sstudy.chunk"] = str(e["sweep_chunk_size"])
+    return out
+
+
 def numbers(root: Path) -> dict[str, str]:
     """Every figure of this module's pages (docs/render_pages.numbers() adds them)."""
     out: dict[str, str] = {}
     r = _sibling("figures_results")
-    parts = (_model, _tendon_facts, _tendon_study, _cli, r.results_tendon, r.results, r.corrections)
+    parts = (_model, _tendon_facts, _tendon_study, _cli, _sweep_study)
+    parts += (r.results_tendon, r.results, r.corrections)
     for part in parts:
         out.update(part(root))
     return out

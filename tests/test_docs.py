@@ -153,7 +153,7 @@ def _copy_data(tmp_path):
 def test_a_guide_figure_with_no_data_or_data_with_no_figure_is_an_error(tmp_path):
     render = _pages_module()
     _copy_data(tmp_path)
-    page = tmp_path / "docs" / "sweeps.md"
+    page = tmp_path / "docs" / "studies" / "sweeps.md"
     text = page.read_text()
     page.write_text(text + "\n<!--n:no.such_number-->1<!--/n-->\n")
     with pytest.raises(KeyError, match="no.such_number"):
@@ -172,7 +172,7 @@ def test_a_changed_benchmark_changes_the_guide(tmp_path):
     data["sweep_vs_engine"]["sweep_s"] = 9.876
     data["sweep_vs_engine"]["sweep_over_bare"] = 5.25
     path.write_text(json.dumps(data))
-    page = render.render(tmp_path)[tmp_path / "docs" / "sweeps.md"]
+    page = render.render(tmp_path)[tmp_path / "docs" / "studies" / "sweeps.md"]
     assert "`jf.sweep` <!--n:sweep.sweep_s-->9.88<!--/n--> s" in page
     assert "<!--n:sweep.met_over_bare-->no<!--/n-->" in page
 
