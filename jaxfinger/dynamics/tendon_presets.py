@@ -28,7 +28,7 @@ _F_MIN = 2.0  # N, ASSUMPTION: taut margin
 _F_MAX = 90.0  # N, = 0.9 N m / 10 mm: Gym force range (joint_presets._TORQUE_LIMIT)
 _STOP_FREQUENCY = 2 * math.pi * 40.0  # rad/s, ASSUMPTION: stop resonance 40 Hz (~tendon's)
 _STOP_DAMPING_RATIO = 0.5  # ASSUMPTION, relative to the link inertia alone (see _build)
-_LIMIT_MARGIN = 1.0  # rad, ASSUMPTION: 20x the stop penetration at full torque
+_LIMIT_MARGIN = 1.0  # rad, ASSUMPTION: > 20x the stop penetration at full torque (26x on finger)
 
 
 def _rigid_links(base: Plant) -> Plant:
