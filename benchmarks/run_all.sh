@@ -17,8 +17,9 @@ python benchmarks/pso.py --out "$OUT" 2>&1 | tee "$OUT/pso.log"
 JAXFINGER_XLA_DEFAULTS=0 python benchmarks/hlo_profile.py --compare-tuned --out "$OUT" 2>&1 | tee "$OUT/hlo_profile.log"
 python benchmarks/throughput.py --jax-only --dtype float64 --sizes 1,256,4096 --no-plot \
   --out "$OUT/float64" 2>&1 | tee "$OUT/throughput_float64.log"
+python benchmarks/xla_settings.py --out "$OUT/xla_settings.json" 2>&1 | tee "$OUT/xla_settings.log"
 cp "$OUT/throughput.json" "$OUT/throughput.png" "$OUT/gradient.json" "$OUT/pso.json" \
-  "$OUT/hlo_profile.json" docs/benchmarks/
+  "$OUT/hlo_profile.json" "$OUT/xla_settings.json" docs/benchmarks/
 cp "$OUT/defaults_off/gradient.json" docs/benchmarks/gradient_defaults_off.json
 cp "$OUT/float64/throughput.json" docs/benchmarks/throughput_float64.json
 echo "results copied to docs/benchmarks/"

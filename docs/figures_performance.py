@@ -1,4 +1,4 @@
-"""The performance page's figures from committed data (docs/benchmarks/*.json).
+"""The performance study's figures from committed data (docs/benchmarks/*.json).
 
 Each function returns `{key: text}` for the `<!--n:key-->...<!--/n-->` marks
 (docs/render_pages.py). Standard library only.
@@ -24,7 +24,7 @@ _uptime_loads, _thousands, _sig = _f._uptime_loads, _f._thousands, _f._sig
 
 
 def _first_calls(root: Path) -> dict[str, str]:
-    """docs/performance.md: benchmarks/first_call.py (first_call*.json)."""
+    """docs/studies/performance.md: benchmarks/first_call.py (first_call*.json)."""
     out: dict[str, str] = {}
     fc = _json(root, "docs/benchmarks/first_call.json")
     out["first_call.load_start"] = _uptime_loads(fc["uptime_before"])
@@ -108,7 +108,7 @@ def _first_calls(root: Path) -> dict[str, str]:
 
 
 def _throughput(root: Path) -> dict[str, str]:
-    """docs/performance.md: benchmarks/throughput.py (throughput.json)."""
+    """docs/studies/performance.md: benchmarks/throughput.py (throughput.json)."""
     out: dict[str, str] = {}
     tp = _json(root, "docs/benchmarks/throughput.json")
     res = tp["results"]
@@ -201,8 +201,8 @@ _LAW = {
 
 
 def _gradients(root: Path) -> dict[str, str]:
-    """docs/performance.md: gradient.json, gradient_defaults_off.json, gradient_modes.json,
-    throughput_float64.json."""
+    """docs/studies/performance.md: gradient.json, gradient_defaults_off.json,
+    gradient_modes.json, throughput_float64.json."""
     out: dict[str, str] = {}
     rows = []
     for xla, name in (("defaults", "gradient"), ("off", "gradient_defaults_off")):
@@ -314,7 +314,7 @@ def _gradients(root: Path) -> dict[str, str]:
 
 
 def _chain_pso_scaling(root: Path) -> dict[str, str]:
-    """docs/performance.md: chain_dynamics.json, pso.json, scaling.json."""
+    """docs/studies/performance.md: chain_dynamics.json, pso.json, scaling.json."""
     out: dict[str, str] = {}
     c = _json(root, "docs/benchmarks/chain_dynamics.json")
     rows = []
@@ -363,10 +363,5 @@ def _chain_pso_scaling(root: Path) -> dict[str, str]:
     out["pso.large_speedup"] = f"{big['rollouts_per_s'] / big_off['rollouts_per_s']:.1f}"
 
     sc = _json(root, "docs/benchmarks/scaling.json")
-    rate = {r["layout"]: _thousands(r["rollouts_per_s"]) for r in sc["rows"]}
     out["scaling.particles"] = str(sc["rows"][0]["particles"])
-    out["scaling.rates"] = (
-        f"{rate['1x1']} rollouts/s in 1 process x 1 device, {rate['1x2']} in 1 x 2 and "
-        f"{rate['2x1']} in 2 x 1"
-    )
     return out

@@ -142,3 +142,22 @@ def test_first_call_smoke(tmp_path):
     assert out.exists() and data["summary"]["simulate"]["warm"] > 0
     rows = data["first_calls"]["simulate"]
     assert rows["cold"][0]["cache"] and rows["warm"][0]["cache"]
+
+
+def test_xla_settings_smoke(tmp_path):
+    X = _load("xla_settings")
+    out = tmp_path / "xla_settings.json"
+    X.main(["--smoke", "--out", str(out)])
+    saved = json.loads(out.read_text())
+    f32 = saved["float32"]
+    assert set(f32) == {"off", "defaults"} and saved["command"].startswith("python benchmarks/")
+    assert f32["off"]["devices"] == 1 and "fusion" not in f32["off"]["xla_flags"]
+    assert "xla_cpu_small_while_loop_byte_threshold=20000" in f32["defaults"]["xla_flags"]
+    for run in f32.values():
+        assert all(r["rollouts_per_s"] > 0 for r in run["swarm"].values())
+        assert run["single_value_and_grad"]["min_s"] > 0
+        assert len(run["costs"]) == saved["gain_sets"]
+    assert f32["off"]["costs_rel_to_off"]["max"] == 0.0
+    # the defaults change where XLA rounds, not the costs
+    assert f32["defaults"]["costs_rel_to_off"]["max"] < 1e-3
+    assert saved["environment"]["jax"] and len(saved["load_average_at_start"]) == 3
