@@ -79,6 +79,13 @@ def _xla_settings(root: Path) -> dict[str, str]:
     out: dict[str, str] = {}
     loads = [r[k][0] for d in (f32, f64) for r in d.values() for k in ("load_before", "load_after")]
     out["perf.xla_load"] = _range(loads)
+    cores = x["environment"]["cpu_count"]
+    out["perf.xla_busy"] = (
+        f"The load stayed above the {cores} cores throughout this run: the second device had no "
+        "free core and single figures are disturbed, so read the ratios as rough."
+        if min(loads) > cores
+        else "The load stayed below the core count during the run."
+    )
     sizes = [str(n) for n in x["sizes"]]
     head = ["setting", "devices", "one rollout", "its gradient (ms)"] + [
         f"swarm of {n}" for n in sizes
@@ -280,7 +287,6 @@ def _identification(root: Path) -> dict[str, str]:
     ]
     head = ["fit", "wall after compilation", "iterations", "cost"]
     out["ident.speed_table"] = _block(head, rows)
-    out["ident.segments"] = str(segments)
     out["ident.ms_segment_length"] = str(ms["segment_length"])
     out["ident.pso_budget"] = f"{pso['particles']} particles, {pso['iterations']} iterations"
     single = prof["single"]
