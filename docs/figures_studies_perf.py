@@ -174,6 +174,8 @@ def _perf_misc(root: Path) -> dict[str, str]:
     off = {r["n"]: r["rollouts_per_s"] for r in tp["jaxfinger_defaults_off"]["rows"]}
     ok = all(r["rollouts_per_s"] > off[r["n"]] for r in tp["jaxfinger"]["rows"])
     out["perf.no_regression_met"] = "yes" if ok else "no"
+    mem = _json(root, "docs/benchmarks/gradient.json")["memory"]
+    out["perf.grad_mem_t"] = f"{max(m['t_final_s'] for m in mem):g}"
     c = _json(root, "docs/benchmarks/chain_dynamics.json")["settings"]
     out["perf.chain_t"] = f"{c['t_final']:g}"
     out["perf.chain_repeats"] = str(c["repeats"])
