@@ -3,7 +3,8 @@
 `import jaxfinger` adds three things to `XLA_FLAGS` (`jaxfinger/runtime.py`): multi-output
 fusion, a small-while-loop threshold of 20,000 bytes and one host device per core. XLA reads
 them once per process, so every setting runs in fresh processes (`JAXFINGER_XLA_DEFAULTS=0`,
-the flags given explicitly), one after the other:
+the flags given explicitly), interleaved over `--rounds` rounds (each timing the fastest
+round's, the least disturbed on a shared machine):
 
 - `off`: XLA's own settings, one device;
 - `fusion`: multi-output fusion alone, one device;
@@ -19,9 +20,10 @@ Table 1 gain sets over `--rounding-t` s. A float64 process (settings `off`, `def
 `large_threshold`) returns the same costs in float64 and times the `finger3` NDO-PID fitness
 (`tuning.make_objective`, 1 s) of one rollout and of a 4-seed robust batch
 (`benchmarks/chain_dynamics.py`'s workload). The JSON holds every figure, the costs'
-relative differences to the `off` process, and the load average before and after each process.
+relative differences to the `off` process, and the load average before and after each process
+(`loads`).
 
-    python benchmarks/xla_settings.py [--repeats 5] [--threshold 10000000]
+    python benchmarks/xla_settings.py [--rounds 3] [--repeats 5] [--threshold 10000000]
         [--out docs/benchmarks/xla_settings.json] [--smoke]
 """
 
@@ -160,6 +162,27 @@ def _run_child(setting: str, x64: bool, args, argv_child: list[str]) -> dict:
     return run
 
 
+def _best(kept: dict | None, run: dict) -> dict:
+    """`kept` merged with a new round: each timing the round's fastest (least disturbed), the
+    costs checked equal (the same program gives the same bits), the loads of every round."""
+    run["loads"] = [[run.pop("load_before"), run.pop("load_after")]]
+    run["rounds"] = 1
+    if kept is None:
+        return run
+    if kept["costs"] != run["costs"]:
+        raise RuntimeError("the costs differ between rounds of one setting")
+    for group in ("swarm", "finger3"):
+        for k, v in run.get(group, {}).items():
+            if v["min_s"] < kept[group][k]["min_s"]:
+                kept[group][k] = v
+    for k in ("single", "single_value_and_grad"):
+        if k in run and run[k]["min_s"] < kept[k]["min_s"]:
+            kept[k] = run[k]
+    kept["loads"] += run["loads"]
+    kept["rounds"] += 1
+    return kept
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--sizes", default="20,256,4096", help="swarm sizes, comma-separated")
@@ -168,6 +191,7 @@ def main(argv=None) -> dict:
     p.add_argument("--gain-sets", type=int, default=64)
     p.add_argument("--rounding-t", type=float, default=2.0, help="horizon of the costs, s")
     p.add_argument("--finger3-t", type=float, default=1.0, help="finger3 horizon, s")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved rounds, best of them")
     p.add_argument("--threshold", type=int, default=10_000_000, help="large threshold, bytes")
     p.add_argument("--out", default="docs/benchmarks/xla_settings.json")
     p.add_argument("--smoke", action="store_true", help="tiny sizes, two float32 settings")
@@ -176,7 +200,7 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     if args.smoke:
         args.sizes, args.t_final, args.repeats, args.gain_sets = "4,8", 0.05, 1, 4
-        args.rounding_t, args.finger3_t = 0.05, 0.05
+        args.rounding_t, args.finger3_t, args.rounds = 0.05, 0.05, 2
     args.sizes = [int(s) for s in str(args.sizes).split(",")]
     if args.child:
         child(args)
@@ -197,6 +221,7 @@ def main(argv=None) -> dict:
         "benchmark": "xla_settings",
         "command": " ".join(["python", "benchmarks/xla_settings.py", *(argv or sys.argv[1:])]),
         "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
+        "rounds": args.rounds,
         "threshold_large": args.threshold,
         "sizes": args.sizes,
         "t_final_s": args.t_final,
@@ -207,12 +232,18 @@ def main(argv=None) -> dict:
         "float64": {},
     }
     jobs = [(s, False) for s in settings] + [(s, True) for s in settings64]
-    for i, (setting, x64) in enumerate(jobs, 1):
-        dtype = "float64" if x64 else "float32"
-        progress.phase(f"xla_settings: {i}/{len(jobs)} {setting} ({dtype}), a fresh process")
-        run = _run_child(setting, x64, args, argv_child)
-        record[dtype][setting] = run
-        progress.phase(f"xla_settings: {setting} ({dtype}) took {run['wall_s']:.0f} s")
+    done = 0
+    for r in range(args.rounds):  # interleaved, so a burst of load hits every setting alike
+        for setting, x64 in jobs:
+            dtype = "float64" if x64 else "float32"
+            done += 1
+            progress.phase(
+                f"xla_settings: {done}/{len(jobs) * args.rounds} {setting} ({dtype}, round "
+                f"{r + 1}), a fresh process"
+            )
+            run = _run_child(setting, x64, args, argv_child)
+            record[dtype][setting] = _best(record[dtype].get(setting), run)
+            progress.phase(f"xla_settings: {setting} ({dtype}) took {run['wall_s']:.0f} s")
     for runs in (record["float32"], record["float64"]):
         for run in runs.values():
             rel = _rel(run["costs"], runs["off"]["costs"])

@@ -77,8 +77,9 @@ def _xla_settings(root: Path) -> dict[str, str]:
     x = _json(root, "docs/benchmarks/xla_settings.json")
     f32, f64 = x["float32"], x["float64"]
     out: dict[str, str] = {}
-    loads = [r[k][0] for d in (f32, f64) for r in d.values() for k in ("load_before", "load_after")]
+    loads = [ld[0] for d in (f32, f64) for r in d.values() for pair in r["loads"] for ld in pair]
     out["perf.xla_load"] = _range(loads)
+    out["perf.xla_rounds"] = str(x["rounds"])
     cores = x["environment"]["cpu_count"]
     out["perf.xla_busy"] = (
         f"The load stayed above the {cores} cores throughout this run: the second device had no "
@@ -145,9 +146,9 @@ def _xla_settings(root: Path) -> dict[str, str]:
         verdict += " It slowed some `finger` swarms, so the default stays."
     else:
         verdict += (
-            " It slowed no `finger` swarm here; the default is unchanged until a run on an idle "
-            "machine confirms it (XLA takes the option once per process, not per program, so "
-            "the threshold is one choice for every workload of a process)."
+            " No `finger` swarm was more than 5 % slower with it here; the default is unchanged "
+            "until a run on an idle machine confirms it (XLA takes the option once per process, "
+            "not per program, so the threshold is one choice for every workload of a process)."
         )
     out["perf.xla_threshold_verdict"] = verdict
     h = _json(root, "docs/benchmarks/hlo_profile.json")

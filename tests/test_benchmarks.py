@@ -154,6 +154,7 @@ def test_xla_settings_smoke(tmp_path):
     assert f32["off"]["devices"] == 1 and "fusion" not in f32["off"]["xla_flags"]
     assert "xla_cpu_small_while_loop_byte_threshold=20000" in f32["defaults"]["xla_flags"]
     for run in f32.values():
+        assert run["rounds"] == saved["rounds"] == 2 and len(run["loads"]) == 2
         assert all(r["rollouts_per_s"] > 0 for r in run["swarm"].values())
         assert run["single_value_and_grad"]["min_s"] > 0
         assert len(run["costs"]) == saved["gain_sets"]
