@@ -84,6 +84,8 @@ nav:
       - "The tendon finger": studies/tendons.md
       - "The paper's experiments": studies/paper_results.md
       - "Sweeps": studies/sweeps.md
+      - "Performance": studies/performance.md
+      - "Identification": studies/identification.md
   - Committed runs:
       - "Finger: the paper's claims": results/claims.md
       - "Finger: tables": results/tables.md
