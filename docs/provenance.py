@@ -43,12 +43,8 @@ def _command(data: dict) -> str | None:
 
 
 def _load(data: dict) -> float | None:
-    for path in (
-        ("load_average_at_start",),
-        ("load_average",),
-        ("machine", "load_average_at_start"),
-        ("environment", "load_average"),
-    ):
+    # only a load the file says it took at the start (`scaling.json`'s `load_average` is its end)
+    for path in (("load_average_at_start",), ("machine", "load_average_at_start")):
         value = data
         for key in path:
             value = value.get(key) if isinstance(value, dict) else None
