@@ -4,6 +4,9 @@ docs_dir: docs
 site_dir: site
 strict: true
 
+hooks:
+  - docs/hooks.py  # the figure marks of docs/render_pages.py are removed before rendering
+
 extra_css:
   - stylesheets/extra.css
 

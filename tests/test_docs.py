@@ -301,12 +301,28 @@ def test_the_site_builds_strictly(tmp_path):
     warnings = [line for line in proc.stderr.splitlines() if line.startswith("WARNING")]
     assert not warnings, warnings
     assert (tmp_path / "api" / "sim" / "index.html").exists()
+    # docs/hooks.py removed every figure mark (a mark starting a line would split a paragraph)
+    marked = [p.name for p in tmp_path.rglob("*.html") if "<!--n:" in p.read_text("utf-8")]
+    assert not marked, marked
     # the notebooks are rendered with their stored outputs, figures included
     for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
         page = (tmp_path / "notebooks" / path.stem / "index.html").read_text(encoding="utf-8")
         assert "run time" in page, path.name
         if path.name == "00_quickstart.ipynb":
             assert page.count("data:image/png;base64,") >= 3
+
+
+def test_a_figure_mark_at_the_start_of_a_line_stays_inside_its_paragraph():
+    markdown = pytest.importorskip("markdown")
+    spec = importlib.util.spec_from_file_location("hooks", DOCS / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    page = "The index is\n<!--n:a.b-->121<!--/n--> N m, *low*.\n"
+    assert (
+        markdown.markdown(hooks.on_page_markdown(page))
+        == "<p>The index is\n121 N m, <em>low</em>.</p>"
+    )
+    assert "<p>" not in markdown.markdown(page).split("121")[1]  # what the hook prevents
 
 
 def test_the_api_pages_show_examples_as_code_and_sphinx_roles_as_names():
