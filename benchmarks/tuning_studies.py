@@ -23,7 +23,8 @@ The float64 parts run in a child process of this script (`--child`), started wit
 `jax_enable_x64`; the parent merges its JSON into one file, written atomically.
 
     python benchmarks/tuning_studies.py [--t-final 6] [--particles 20] [--iterations 30]
-        [--refine-steps 30] [--controllers ndo_nftsm,ndo_erlsmc,na_smc,ndo_pid] [--out docs/benchmarks/tuning_studies.json] [--smoke]
+        [--refine-steps 30] [--controllers ndo_nftsm,ndo_erlsmc,na_smc,ndo_pid]
+        [--out docs/benchmarks/tuning_studies.json] [--smoke]
 """
 
 from __future__ import annotations
@@ -208,7 +209,8 @@ def part_controllers(a) -> dict:
             "finalist_holdout": res.holdout.get("finalist"),
             "on_face": res.on_face or {},
             "box": {
-                n: [lo, hi] for n, lo, hi in zip(res.space.names, res.space.lower, res.space.upper)
+                n: [lo, hi]
+                for n, lo, hi in zip(res.space.names, res.space.lower, res.space.upper, strict=True)
             },
             "refine": {
                 "improved": bool(rr.improved),
