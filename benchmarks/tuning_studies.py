@@ -20,7 +20,8 @@ eq. (38) cost, PSO key `PRNGKey(0)`:
   without `jax.checkpoint` on the scan body.
 
 The float64 parts run in a child process of this script (`--child`), started with
-`jax_enable_x64`; the parent merges its JSON into one file, written atomically.
+`jax_enable_x64`, and the float32 PSO timing in another (so each first PSO run compiles); the
+parent merges their JSON into one file, written atomically.
 
     python benchmarks/tuning_studies.py [--t-final 6] [--particles 20] [--iterations 30]
         [--refine-steps 30] [--controllers ndo_nftsm,ndo_erlsmc,na_smc,ndo_pid]
@@ -281,25 +282,22 @@ def part_memory(a, repeats: int = 3) -> list:
     return rows
 
 
-def _x64_parts(a) -> dict:
-    return {
-        "pso_wall": part_pso_wall(a),
-        "controllers": part_controllers(a),
-        "memory": part_memory(a),
-    }
+PARTS = {
+    "defaults": part_defaults,
+    "pso_wall": part_pso_wall,
+    "controllers": part_controllers,
+    "memory": part_memory,
+}
 
 
-def _f32_parts(a) -> dict:
-    return {"defaults": part_defaults(a), "pso_wall": part_pso_wall(a), "memory": part_memory(a)}
-
-
-def _run_child(argv: list[str]) -> dict:
-    """The float64 parts in a fresh process with `jax_enable_x64` (this script, `--child`)."""
+def _run_child(argv: list[str], parts: str, x64: bool) -> dict:
+    """`parts` in a fresh process (this script, `--child`), with `jax_enable_x64` or not."""
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "x64.json"
+        out = Path(tmp) / "child.json"
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
                os.environ.get("PYTHONPATH")]))}  # fmt: skip
         cmd = [sys.executable, str(Path(__file__).resolve()), *argv, "--child", str(out)]
+        cmd += ["--parts", parts] + (["--x64"] if x64 else [])
         subprocess.run(cmd, check=True, env=env)
         return json.loads(out.read_text())
 
@@ -315,32 +313,38 @@ def main(argv=None) -> dict:
     p.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "tuning_studies.json"))
     p.add_argument("--smoke", action="store_true", help="tiny sizes (a test, not a result)")
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--parts", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--x64", action="store_true", help=argparse.SUPPRESS)
     raw = list(sys.argv[1:] if argv is None else argv)
     a = p.parse_args(raw)
     if a.smoke:
         for k, v in SMOKE.items():
             setattr(a, k, v)
-    if a.child:
+    if a.child:  # a child process: the parts asked for, in one dtype
         import jax
 
-        jax.config.update("jax_enable_x64", True)
+        jax.config.update("jax_enable_x64", a.x64)
         from jaxfinger.io import provenance
 
-        record = {**_x64_parts(a), "environment": provenance.environment()}
+        record = {name: PARTS[name](a) for name in a.parts.split(",")}
+        record["environment"] = provenance.environment()
         provenance.atomic_write_json(a.child, record)
         return record
     from jaxfinger.io import provenance
 
     load = os.getloadavg()
     t0 = time.perf_counter()
-    _phase("float32 parts (defaults, paper's PSO, memory)")
-    f32 = _f32_parts(a)
-    _phase("float64 parts in a child process (paper's PSO, controllers, memory)")
-    child_argv = [x for x in raw if x != "--out"]
-    if "--out" in raw:  # the child writes its own file; drop --out and its value
+    child_argv = list(raw)
+    if "--out" in raw:  # the children write their own files
         i = raw.index("--out")
         child_argv = raw[:i] + raw[i + 2 :]
-    f64 = _run_child(child_argv)
+    # Each PSO timing in a fresh process, so that its first run compiles.
+    _phase("float32: robust default and boundary layer, gradient memory")
+    f32 = {"defaults": part_defaults(a), "memory": part_memory(a)}
+    _phase("float32: the paper's PSO (child process)")
+    f32.update(_run_child(child_argv, "pso_wall", x64=False))
+    _phase("float64: the paper's PSO, the four controllers, gradient memory (child process)")
+    f64 = _run_child(child_argv, "pso_wall,controllers,memory", x64=True)
     record = {
         "benchmark": "tuning_studies",
         "command": [sys.executable, "benchmarks/tuning_studies.py", *raw],
@@ -359,10 +363,11 @@ def main(argv=None) -> dict:
             "controllers": a.controllers.split(","),
             "smoke": a.smoke,
         },
-        "float32": f32,
+        "float32": {k: v for k, v in f32.items() if k != "environment"},
         "float64": {k: v for k, v in f64.items() if k != "environment"},
         "environment": provenance.environment(),
         "environment_float64": f64["environment"],
+        "environment_float32_pso": f32.pop("environment"),
     }
     provenance.atomic_write_json(a.out, record)
     _phase(f"wrote {a.out} in {record['total_s']:.0f} s")
