@@ -19,9 +19,11 @@ eq. (38) cost, PSO key `PRNGKey(0)`:
   time of `jax.jit(jax.value_and_grad(cost))` at the Table 1 gains, 6 s and 30 s, with and
   without `jax.checkpoint` on the scan body.
 
-The float64 parts run in a child process of this script (`--child`), started with
-`jax_enable_x64`, and the float32 PSO timing in another (so each first PSO run compiles); the
-parent merges their JSON into one file, written atomically.
+Compile and first-call times are of processes without JAX's persistent compilation cache
+(`JAXFINGER_NO_CACHE=1`, set for this script and its children unless `--cache`): what a first
+run ever compiles. The float64 parts run in a child process of this script (`--child`),
+started with `jax_enable_x64`, and the float32 PSO timing in another (so each first PSO run
+compiles); the parent merges their JSON into one file, written atomically.
 
     python benchmarks/tuning_studies.py [--t-final 6] [--particles 20] [--iterations 30]
         [--refine-steps 30] [--controllers ndo_nftsm,ndo_erlsmc,na_smc,ndo_pid]
@@ -312,6 +314,7 @@ def main(argv=None) -> dict:
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="of `controllers`")
     p.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "tuning_studies.json"))
     p.add_argument("--smoke", action="store_true", help="tiny sizes (a test, not a result)")
+    p.add_argument("--cache", action="store_true", help="keep the persistent compile cache")
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     p.add_argument("--parts", default=None, help=argparse.SUPPRESS)
     p.add_argument("--x64", action="store_true", help=argparse.SUPPRESS)
@@ -320,17 +323,20 @@ def main(argv=None) -> dict:
     if a.smoke:
         for k, v in SMOKE.items():
             setattr(a, k, v)
+    if not a.cache:  # before jaxfinger is imported (in-process after an import: no effect)
+        os.environ.setdefault("JAXFINGER_NO_CACHE", "1")
     if a.child:  # a child process: the parts asked for, in one dtype
         import jax
 
         jax.config.update("jax_enable_x64", a.x64)
-        from jaxfinger.io import provenance
+        from jaxfinger.io import compile_cache, provenance
 
         record = {name: PARTS[name](a) for name in a.parts.split(",")}
         record["environment"] = provenance.environment()
+        record["compile_cache"] = compile_cache.status()
         provenance.atomic_write_json(a.child, record)
         return record
-    from jaxfinger.io import provenance
+    from jaxfinger.io import compile_cache, provenance
 
     load = os.getloadavg()
     t0 = time.perf_counter()
@@ -363,11 +369,16 @@ def main(argv=None) -> dict:
             "controllers": a.controllers.split(","),
             "smoke": a.smoke,
         },
-        "float32": {k: v for k, v in f32.items() if k != "environment"},
-        "float64": {k: v for k, v in f64.items() if k != "environment"},
+        "float32": {k: v for k, v in f32.items() if k not in ("environment", "compile_cache")},
+        "float64": {k: v for k, v in f64.items() if k not in ("environment", "compile_cache")},
         "environment": provenance.environment(),
         "environment_float64": f64["environment"],
         "environment_float32_pso": f32.pop("environment"),
+        "compile_cache": {
+            "float32": compile_cache.status(),
+            "float32_pso": f32.pop("compile_cache"),
+            "float64": f64.pop("compile_cache"),
+        },
     }
     provenance.atomic_write_json(a.out, record)
     _phase(f"wrote {a.out} in {record['total_s']:.0f} s")

@@ -142,3 +142,24 @@ def test_first_call_smoke(tmp_path):
     assert out.exists() and data["summary"]["simulate"]["warm"] > 0
     rows = data["first_calls"]["simulate"]
     assert rows["cold"][0]["cache"] and rows["warm"][0]["cache"]
+
+
+def test_tuning_studies_smoke(tmp_path):
+    """The studies of docs/studies/tuning.md, tiny: one JSON with both dtypes' parts."""
+    T = _load("tuning_studies")
+    out = tmp_path / "tuning_studies.json"
+    data = T.main(["--smoke", "--out", str(out)])
+    assert json.loads(out.read_text())["command"] == data["command"]
+    d = data["float32"]["defaults"]
+    assert d["single_seed"]["n_training"] == 1 and d["default_seeds"]["n_training"] == 8
+    for run in d.values():  # the result is the finalist cheapest alone in float64
+        best = min(f["cost_x64"] for f in run["finalists"])
+        assert run["train_x64"] == pytest.approx(best, rel=1e-9)
+    assert len(data["float64"]["pso_wall"]["runs"]) == 3
+    for name, c in data["float64"]["controllers"].items():
+        assert c["refine"]["cost_after"] <= c["refine"]["cost_before"], name
+    for dtype in ("float32", "float64"):
+        mem = {(r["t_final"], r["checkpoint"]): r for r in data[dtype]["memory"]}
+        for t in {t for t, _ in mem}:  # jax.checkpoint shrinks the backward pass's memory
+            assert mem[(t, True)]["temp_bytes"] < mem[(t, False)]["temp_bytes"]
+            assert mem[(t, True)]["finite"]
