@@ -81,6 +81,8 @@ nav:
       - Development: development.md
   - Studies:
       - studies/index.md
+      - studies/tuning.md
+      - studies/per_joint.md
   - Committed runs:
       - "Finger: the paper's claims": results/claims.md
       - "Finger: tables": results/tables.md

@@ -49,6 +49,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         p._gradients,
         p._chain_pso_scaling,
         f._runs,
+        _sibling("figures_studies_tuning").numbers,
     )
     out: dict[str, str] = {}
     for part in parts:
