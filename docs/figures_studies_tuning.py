@@ -129,7 +129,7 @@ def _refine_walltime(root: Path) -> dict[str, str]:
         table.append(cells)
     out["tstudy.rw.table"] = "\n\n" + _table(["controller", "Adam", "L-BFGS"], table) + "\n\n"
     # what refinement itself did: accepted runs and their own change
-    for ctrl in ("ndo_nftsm", "na_smc"):
+    for ctrl in ("ndo_nftsm",):
         mine = [r for r in rows if r["controller"] == ctrl]
         for opt in ("adam", "lbfgs"):
             acc = sum(r[opt]["improved"] for r in mine)
@@ -290,6 +290,7 @@ def _per_joint_page(root: Path) -> dict[str, str]:
         out[f"tstudy.{key}.self"] = _self_text(d)
         out[f"tstudy.{key}.more"] = str(s["iterations_alone"] - s["iterations"])
         out[f"tstudy.{key}.loads"] = _range([r["load"] for r in d["runs"]], lambda x: f"{x:.1f}")
+    del out["tstudy.pjm.compile"], out["tstudy.pjm.loads"]  # the page cites pj's alone
     longer = sum(r["refined"]["wall_s"] > r["alone"]["wall_s"] for r in pj["runs"])
     out["tstudy.pj.longer"] = f"{longer} of {len(pj['runs'])}"
     smoothed = [str(r["seed"]) for r in pj["runs"] if r["refined"]["gradient"] == "smoothed"]
@@ -399,6 +400,15 @@ def _per_joint_page(root: Path) -> dict[str, str]:
     )
     out["tstudy.pjm8.agree"] = _agree(pjm, pjm8)
     out["tstudy.pjm8.old"] = _pct(pjm["summary"]["median_relative_gain"], 0)
+    met = [x["summary"]["goal_met"] for x in (eq, mk)]
+    out["tstudy.pjm24.goal"] = (
+        f"{'met' if met[0] else 'missed'} under the first matching and "
+        f"{'met' if met[1] else 'missed'} under the second"
+    )
+    sig = [x["summary"]["wilcoxon_p"] < 0.05 for x in (eq, mk)]
+    out["tstudy.pjm24.significant"] = (
+        "neither" if not any(sig) else "both" if all(sig) else "one"
+    ) + f" significant at Wilcoxon p < 0.05 on {len(eq['runs'])} keys"
     out["tstudy.pjm24.self"] = _self_text(eq)
     out["tstudy.pjm24.best_steps"] = _best_steps(eq)
     # the key whose PSO alone got worse held out with more iterations, the most
@@ -473,7 +483,7 @@ def _tuning_studies(root: Path) -> dict[str, str]:
     nf64 = f64["controllers"].get("ndo_nftsm", {})
     rows = []
     for label, r in (
-        (f"single seed (`jf.Seeds.single()`, {one['n_training']})", one),
+        ("single seed (`jf.Seeds.single()`)", one),
         (f"{eight['n_training']} seeds (default `jf.Seeds()`)", eight),
         (f"{phi['n_training']} seeds, `phi = 0.01` preset", phi),
     ):
@@ -511,7 +521,7 @@ def _tuning_studies(root: Path) -> dict[str, str]:
     out["tstudy.def.tune_ratio"] = (
         f"{eight['tune_wall_s_compiled'] / one['tune_wall_s_compiled']:.1f}"
     )
-    first = [r["tune_wall_s_first_call"] - r["tune_wall_s_compiled"] for r in (one, eight, phi)]
+    first = [r["tune_wall_s_first_call"] - r["tune_wall_s_compiled"] for r in (one, eight)]
     out["tstudy.def.first_extra"] = _range(first, lambda x: f"{x:.0f}") + " s"
     a, b = one["holdout"]["final"], eight["holdout"]["final"]
     gap = (a["cost"] - b["cost"]) / math.hypot(a["se"], b["se"])
@@ -536,16 +546,16 @@ def _tuning_studies(root: Path) -> dict[str, str]:
         f"tuned: {_rel(phi['holdout']['final']['cost'], eight['holdout']['final']['cost'])} held "
         f"out against the tuned paper law"
     )
+    runs = (one, eight, phi)
+    diff = max(abs(r["pso_best_alone"] / r["pso_best_batched"] - 1) for r in runs)
+    won = sum(r["selected"] == "pso" for r in runs)
     out["tstudy.def.batched"] = (
-        f"{_g(one['pso_best_batched'])} in the swarm against {_g(one['pso_best_alone'])} alone "
-        f"({_rel(one['pso_best_alone'], one['pso_best_batched'])}; "
-        f"{_g(one['pso_best_alone_x64'])} in float64) for the single-seed PSO best of "
-        f"`benchmarks/tuning_studies.py`; {_g(eight['pso_best_batched'])} against "
-        f"{_g(eight['pso_best_alone'])} on the default seeds"
+        f"agreed within a relative {diff:.1e} for the PSO bests of the {len(runs)} runs above, and "
+        f"PSO's own best was the float64 winner among the finalists in {won} of {len(runs)}"
     )
     out["tstudy.def.batched_short"] = (
-        f"{_g(one['pso_best_batched'])} in the swarm against {_g(one['pso_best_alone'])} alone, "
-        f"{_rel(one['pso_best_alone'], one['pso_best_batched'])}, for one single-seed PSO best"
+        f"agreed within a relative {diff:.1e} for the PSO bests of {len(runs)} tuning runs, and "
+        f"PSO's own best won the float64 finalists in {won} of {len(runs)}"
     )
     # (b) the paper's PSO
     rows = []
@@ -611,7 +621,25 @@ def _tuning_studies(root: Path) -> dict[str, str]:
         for k, c in ctrls.items()
         for g, side in c["on_face"].items()
     ]
-    out["tstudy.ctrl.faces"] = _and(faces) if faces else "none"
+    out["tstudy.ctrl.faces"] = (
+        _and(faces) + " (a wider box could change the ranking there)" if faces else "none"
+    )
+    first = by_table1[0]
+    out["tstudy.ctrl.reversal"] = (
+        f"{_NAMES.get(first, first)}, first at the Table 1 gains (as in the paper's Table 3), is "
+        + (
+            "last after tuning"
+            if by_tuned[-1] == first
+            else f"number {by_tuned.index(first) + 1} of {len(by_tuned)} after tuning"
+        )
+    )
+    acc = [k for k, c in ctrls.items() if c["refine"]["improved"]]
+    held = {
+        k: ctrls[k]["tuned"]["holdout"]["cost"] / ctrls[k]["finalist_holdout"]["cost"] - 1
+        for k in acc
+    }
+    listed = _and([f"{_NAMES.get(k, k)} {_pct(h)} held out" for k, h in held.items()])
+    out["tstudy.ctrl.accepted"] = f"{len(acc)} of {len(ctrls)} controllers ({listed or 'none'})"
     more = [
         k
         for k, c in ctrls.items()
