@@ -43,21 +43,25 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("ndo_nftsm", "ndo_erlsmc", "na_smc", "ndo_pid")
-#: --smoke: tiny sizes and one controller (a test that the script runs, not a result)
+#: --smoke: tiny sizes, one controller, one horizon for `memory`, every part in this process
+#: in its dtype (no child processes): a test that the parts run, not a result
 SMOKE = {
     "t_final": 0.2,
     "particles": 4,
     "iterations": 2,
     "refine_steps": 2,
-    "long": 0.4,
+    "long": 0.0,
     "controllers": "ndo_erlsmc",
 }
+
+
+_T0 = time.perf_counter()
 
 
 def _phase(text: str) -> None:
     from jaxfinger.io import progress
 
-    progress.phase(f"tuning_studies: {text}")
+    progress.phase(f"tuning_studies [{time.perf_counter() - _T0:5.0f} s]: {text}")
 
 
 def _gains(gains) -> dict:
@@ -247,7 +251,7 @@ def part_memory(a, repeats: int = 3) -> list:
     ctrl = jf.controllers.get("ndo_nftsm")
     g = as_float_gains(ctrl.default_gains)
     rows = []
-    for t_final in (a.t_final, a.long):
+    for t_final in (a.t_final, a.long) if a.long > 0 else (a.t_final,):
         for flag in (True, False):
             _phase(f"memory: {t_final:g} s, checkpoint={flag}")
             cost = jf.make_cost(
@@ -344,13 +348,21 @@ def main(argv=None) -> dict:
     if "--out" in raw:  # the children write their own files
         i = raw.index("--out")
         child_argv = raw[:i] + raw[i + 2 :]
-    # Each PSO timing in a fresh process, so that its first run compiles.
-    _phase("float32: robust default and boundary layer, gradient memory")
-    f32 = {"defaults": part_defaults(a), "memory": part_memory(a)}
-    _phase("float32: the paper's PSO (child process)")
-    f32.update(_run_child(child_argv, "pso_wall", x64=False))
-    _phase("float64: the paper's PSO, the four controllers, gradient memory (child process)")
-    f64 = _run_child(child_argv, "pso_wall,controllers,memory", x64=True)
+    if a.smoke:
+        _phase("smoke: every part in this process, in its dtype (no child processes)")
+        f32, f64 = {name: part(a) for name, part in PARTS.items()}, None
+    else:  # each PSO timing in a fresh process, so that its first run compiles
+        _phase("float32: robust default and boundary layer, gradient memory")
+        f32 = {"defaults": part_defaults(a), "memory": part_memory(a)}
+        _phase("float32: the paper's PSO (child process)")
+        f32.update(_run_child(child_argv, "pso_wall", x64=False))
+        _phase("float64: the paper's PSO, the four controllers, gradient memory (child process)")
+        f64 = _run_child(child_argv, "pso_wall,controllers,memory", x64=True)
+    extra, caches = {}, {"float32": compile_cache.status()}  # the children's, by dtype
+    for name, part in (("float32_pso", f32), ("float64", f64)):
+        if part is not None and "environment" in part:
+            extra[f"environment_{name}"] = part.pop("environment")
+            caches[name] = part.pop("compile_cache")
     record = {
         "benchmark": "tuning_studies",
         "command": [sys.executable, "benchmarks/tuning_studies.py", *raw],
@@ -369,16 +381,11 @@ def main(argv=None) -> dict:
             "controllers": a.controllers.split(","),
             "smoke": a.smoke,
         },
-        "float32": {k: v for k, v in f32.items() if k not in ("environment", "compile_cache")},
-        "float64": {k: v for k, v in f64.items() if k not in ("environment", "compile_cache")},
+        "float32": f32,
+        "float64": f64,
         "environment": provenance.environment(),
-        "environment_float64": f64["environment"],
-        "environment_float32_pso": f32.pop("environment"),
-        "compile_cache": {
-            "float32": compile_cache.status(),
-            "float32_pso": f32.pop("compile_cache"),
-            "float64": f64.pop("compile_cache"),
-        },
+        **extra,
+        "compile_cache": caches,
     }
     provenance.atomic_write_json(a.out, record)
     _phase(f"wrote {a.out} in {record['total_s']:.0f} s")

@@ -145,21 +145,20 @@ def test_first_call_smoke(tmp_path):
 
 
 def test_tuning_studies_smoke(tmp_path):
-    """The studies of docs/studies/tuning.md, tiny: one JSON with both dtypes' parts."""
+    """The studies of docs/studies/tuning.md, tiny, every part in this process (float32)."""
     T = _load("tuning_studies")
     out = tmp_path / "tuning_studies.json"
     data = T.main(["--smoke", "--out", str(out)])
     assert json.loads(out.read_text())["command"] == data["command"]
-    d = data["float32"]["defaults"]
+    parts, d = data["float32"], data["float32"]["defaults"]
+    assert data["float64"] is None  # the float64 child runs only at full size
     assert d["single_seed"]["n_training"] == 1 and d["default_seeds"]["n_training"] == 8
     for run in d.values():  # the result is the finalist cheapest alone in float64
         best = min(f["cost_x64"] for f in run["finalists"])
         assert run["train_x64"] == pytest.approx(best, rel=1e-9)
-    assert len(data["float64"]["pso_wall"]["runs"]) == 3
-    for name, c in data["float64"]["controllers"].items():
+    assert len(parts["pso_wall"]["runs"]) == 3
+    for name, c in parts["controllers"].items():
         assert c["refine"]["cost_after"] <= c["refine"]["cost_before"], name
-    for dtype in ("float32", "float64"):
-        mem = {(r["t_final"], r["checkpoint"]): r for r in data[dtype]["memory"]}
-        for t in {t for t, _ in mem}:  # jax.checkpoint shrinks the backward pass's memory
-            assert mem[(t, True)]["temp_bytes"] < mem[(t, False)]["temp_bytes"]
-            assert mem[(t, True)]["finite"]
+    mem = {r["checkpoint"]: r for r in parts["memory"]}
+    # jax.checkpoint on the scan body shrinks the backward pass's memory
+    assert mem[True]["temp_bytes"] < mem[False]["temp_bytes"] and mem[True]["finite"]
