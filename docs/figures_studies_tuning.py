@@ -95,6 +95,19 @@ def _pso_on_tuning(root: Path) -> dict[str, str]:
     }
 
 
+def _old_box_faces(root: Path) -> dict[str, str]:
+    """docs/tuning.md: which optima of search_boxes.json sat on a face of the 0.1.0 boxes."""
+    runs = _json(root, "docs/benchmarks/search_boxes.json")["runs"]
+    found = [
+        f"{_NAMES.get(k.split('/')[0], k)} `{g}` ({side}, seed {k.split('/')[2]})"
+        for k, v in runs.items()
+        if "/default/" in k
+        for g, side in v["on_face"].items()
+    ]
+    n = sum("/default/" in k for k in runs)
+    return {"tstudy.old_box_faces": f"{_and(found) if found else 'none'}, of {n} runs"}
+
+
 # --- docs/studies/tuning.md: refinement vs PSO at equal wall time (refine_walltime.json) ---
 
 
@@ -718,6 +731,7 @@ def _tuning_studies(root: Path) -> dict[str, str]:
 def numbers(root: Path) -> dict[str, str]:
     """Every `tstudy.` figure."""
     out: dict[str, str] = {}
-    for part in (_pso_on_tuning, _refine_walltime, _per_joint_page, _tuning_studies):
+    parts = (_pso_on_tuning, _old_box_faces, _refine_walltime, _per_joint_page, _tuning_studies)
+    for part in parts:
         out.update(part(root))
     return out
