@@ -89,6 +89,8 @@ nav:
       - "Sweeps": studies/sweeps.md
       - "Performance": studies/performance.md
       - "Identification": studies/identification.md
+      - "Tuning": studies/tuning.md
+      - "Per-joint gains": studies/per_joint.md
   - Committed runs:
       - "Finger: the paper's claims": results/claims.md
       - "Finger: tables": results/tables.md

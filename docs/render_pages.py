@@ -50,6 +50,7 @@ def numbers(root: Path = ROOT) -> dict[str, str]:
         p._chain_pso_scaling,
         f._runs,
         _sibling("figures_studies_perf")._studies,
+        _sibling("figures_studies_tuning").numbers,
     )
     out: dict[str, str] = {}
     for part in parts:
