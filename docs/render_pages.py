@@ -1,12 +1,12 @@
-"""Fill the measured figures of the guides (docs/*.md) from committed data.
+"""Fill the measured figures of the guides (docs/*.md) and studies (docs/studies/*.md) from data.
 
-    python docs/render_pages.py          # rewrite the marked figures in docs/*.md
+    python docs/render_pages.py          # rewrite the marked figures in place
     python docs/render_pages.py --check  # exit 1 where a page and its data disagree
 
 A figure in a guide is written `<!--n:key-->2.21<!--/n-->` (units outside the marks): the
-comment pair is invisible on the site, and this script replaces what lies between with entry
-`key` of `numbers()` (built in docs/figures.py, docs/figures_tuning.py and
-docs/figures_performance.py), read from a JSON or text file a script wrote
+comment pair is dropped from the site (docs/hooks.py), and this script replaces what lies
+between with entry `key` of `numbers()` (built in the docs/figures*.py modules, one per page or
+study), read from a JSON, CSV or text file a script wrote
 (`docs/benchmarks/*.json` from `benchmarks/`, `docs/sweeps/*` from
 `benchmarks/sweep_maps*.py`). An unknown key, or a number that no page uses, is an error.
 README.md has its own template (docs/render_readme.py), whose formatting helpers this script
@@ -34,7 +34,7 @@ def _sibling(name: str):
 
 
 def numbers(root: Path = ROOT) -> dict[str, str]:
-    """Every marked figure of the guides, formatted, keyed by its name."""
+    """Every marked figure of the guides and studies, formatted, keyed by its name."""
     f, t, p = _sibling("figures"), _sibling("figures_tuning"), _sibling("figures_performance")
     parts = (
         f._sweeps,
