@@ -7,21 +7,12 @@ Each function returns `{key: text}` for the `<!--n:key-->...<!--/n-->` marks of 
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
 import math
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_readme = _sibling("render_readme")
+_readme = importlib.import_module("render_readme")
 _sig, _thousands = _readme._sig, _readme._thousands
 
 

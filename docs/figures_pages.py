@@ -12,20 +12,11 @@ returns `{key: text}` for docs/render_pages.py. Standard library only.
 from __future__ import annotations
 
 import csv
-import importlib.util
+import importlib
 import json
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_readme = _sibling("render_readme")
+_readme = importlib.import_module("render_readme")
 _sig = _readme._sig
 
 
@@ -359,7 +350,7 @@ def _sweep_study(root: Path) -> dict[str, str]:
 def numbers(root: Path) -> dict[str, str]:
     """Every figure of this module's pages (docs/render_pages.numbers() adds them)."""
     out: dict[str, str] = {}
-    r = _sibling("figures_results")
+    r = importlib.import_module("figures_results")
     parts = (_model, _tendon_facts, _tendon_study, _cli, _sweep_study)
     parts += (r.results_tendon, r.results, r.corrections)
     for part in parts:

@@ -6,19 +6,10 @@ Each function returns `{key: text}` for the `<!--n:key-->...<!--/n-->` marks
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_f = _sibling("figures")
+_f = importlib.import_module("figures")
 _json, _load, _and, _table, _rate = _f._json, _f._load, _f._and, _f._table, _f._rate
 _uptime_loads, _thousands, _sig = _f._uptime_loads, _f._thousands, _f._sig
 

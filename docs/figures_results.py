@@ -6,20 +6,11 @@ Called from docs/figures_pages.numbers(). Standard library only.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import re
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_p = _sibling("figures_pages")
+_p = importlib.import_module("figures_pages")
 _readme = _p._readme
 _json, _csv, _by, _cell, _e, _span, _and = (
     _p._json,

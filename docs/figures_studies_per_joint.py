@@ -7,22 +7,13 @@ docs/figures_studies_tuning.py's `numbers`. Standard library only.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import math
 import re
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_figures = _sibling("figures")
-_tuning = _sibling("figures_studies_tuning")
+_figures = importlib.import_module("figures")
+_tuning = importlib.import_module("figures_studies_tuning")
 _json, _table, _and = _figures._json, _figures._table, _figures._and
 _pct, _range, wilcoxon_p = _tuning._pct, _tuning._range, _tuning.wilcoxon_p
 

@@ -7,20 +7,11 @@ docs/figures_performance.py does not give, from committed data (docs/benchmarks/
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import re
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_f = _sibling("figures")
+_f = importlib.import_module("figures")
 _json, _and, _table, _rate, _thousands, _sig = (
     _f._json,
     _f._and,

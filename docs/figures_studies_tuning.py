@@ -10,22 +10,13 @@ docs/figures.py's.
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import math
 import re
 import statistics
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_figures = _sibling("figures")
+_figures = importlib.import_module("figures")
 _json, _table, _and = _figures._json, _figures._table, _figures._and
 
 
@@ -473,7 +464,9 @@ def _tuning_studies(root: Path) -> dict[str, str]:
 def numbers(root: Path) -> dict[str, str]:
     """Every `tstudy.` figure."""
     out: dict[str, str] = {}
-    per_joint = _sibling("figures_studies_per_joint")._per_joint_page  # docs/studies/per_joint.md
+    per_joint = importlib.import_module(
+        "figures_studies_per_joint"
+    )._per_joint_page  # docs/studies/per_joint.md
     parts = (_pso_on_tuning, _old_box_faces, _refine_walltime, per_joint, _tuning_studies)
     for part in parts:
         out.update(part(root))

@@ -6,19 +6,10 @@ Each function returns `{key: text}` for the `<!--n:key-->...<!--/n-->` marks of 
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 from pathlib import Path
 
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_figures = _sibling("figures")
+_figures = importlib.import_module("figures")
 _json, _table = _figures._json, _figures._table
 
 

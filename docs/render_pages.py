@@ -16,46 +16,50 @@ shares. Standard library only.
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import re
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+# docs/ is no package: its modules import one another by name (loaded as a file, too)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 _MARK = re.compile(r"<!--n:([a-z0-9_.]+)-->(.*?)<!--/n-->", re.S)
-
-
-def _sibling(name: str):
-    """The module `docs/<name>.py` (docs/ is no package)."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def numbers(root: Path = ROOT) -> dict[str, str]:
     """Every marked figure of the guides and studies, formatted, keyed by its name."""
-    f, t, p = _sibling("figures"), _sibling("figures_tuning"), _sibling("figures_performance")
+    f, t, p, sp, st, pg = (
+        importlib.import_module(name)
+        for name in (
+            "figures",  # sweeps.md, tuning.md, the data files' provenance
+            "figures_tuning",  # tuning.md's per-joint figures
+            "figures_performance",  # the performance study
+            "figures_studies_perf",  # the performance and identification studies
+            "figures_studies_tuning",  # the tuning and per-joint studies
+            "figures_pages",  # model, tendons, reproduce and their studies
+        )
+    )
     parts = (
         f._sweeps,
         f._sensitivities,
         f._pso_functions,
         f._refine_rule,
         f._search_boxes,
+        f._runs,
         t._per_joint,
         t._per_joint_reruns,
         p._first_calls,
         p._throughput,
         p._gradients,
         p._chain_pso_scaling,
-        f._runs,
-        _sibling("figures_studies_perf")._studies,
-        _sibling("figures_studies_tuning").numbers,
+        sp._studies,
+        st.numbers,
+        pg.numbers,
     )
     out: dict[str, str] = {}
     for part in parts:
         out.update(part(root))
-    out.update(_sibling("figures_pages").numbers(root))  # model, tendons, reproduce, studies
     return out
 
 
