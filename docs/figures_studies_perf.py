@@ -77,6 +77,8 @@ def _xla_settings(root: Path) -> dict[str, str]:
         "free core and single figures are disturbed, so read the ratios as rough."
         if min(loads) > cores
         else "The load stayed below the core count during the run."
+        if max(loads) < cores
+        else "The load crossed the core count during the run, so read single figures as rough."
     )
     sizes = [str(n) for n in x["sizes"]]
     head = ["setting", "devices", "one rollout", "its gradient (ms)"] + [
@@ -136,10 +138,19 @@ def _xla_settings(root: Path) -> dict[str, str]:
     if min(swarm) < 0.95:
         verdict += " It slowed some `finger` swarms, so the default stays."
     else:
+        idle = max(loads) < cores  # below the core count throughout
         verdict += (
-            " No `finger` swarm was more than 5 % slower with it here; the default is unchanged "
-            "until a run on an idle machine confirms it (XLA takes the option once per process, "
-            "not per program, so the threshold is one choice for every workload of a process)."
+            " No `finger` swarm was more than 5 % slower with it here"
+            + (
+                ", on a machine below its core count. The default is still unchanged: a new "
+                "threshold changes every program's compiled loops, so the throughput, gradient "
+                "and identification benchmarks and the byte comparisons of saved results have "
+                "to be rerun with it first"
+                if idle
+                else "; the default is unchanged until a run on an idle machine confirms it"
+            )
+            + " (XLA takes the option once per process, not per program, so the threshold is "
+            "one choice for every workload of a process)."
         )
     out["perf.xla_threshold_verdict"] = verdict
     h = _json(root, "docs/benchmarks/hlo_profile.json")
