@@ -366,12 +366,16 @@ def _runs(root: Path) -> dict[str, str]:
     out = {}
     for rel, rec in records.items():
         out["run." + rel.rsplit(".", 1)[0].replace("/", ".")] = _run_line(rec)
-    rows = [
-        [f"`docs/{rel}`", rec["date"] or "", f"`{rec['commit']}`", _cmd(rec)]
-        for rel, rec in records.items()
-    ]
-    head = ["file", "committed", "commit", "written by"]
-    out["studies.data_files"] = "\n" + _table(head, rows) + "\n"
+    tables = []
+    for folder in dict.fromkeys(rel.split("/")[0] for rel in records):  # in the file's order
+        rows = [
+            [f"`{rel.split('/', 1)[1]}`", rec["date"] or "", f"`{rec['commit']}`", _cmd(rec)]
+            for rel, rec in records.items()
+            if rel.split("/")[0] == folder
+        ]
+        head = [f"`docs/{folder}/`", "committed", "commit", "written by"]
+        tables.append(_table(head, rows))
+    out["studies.data_files"] = "\n" + "\n\n".join(tables) + "\n"
     return out
 
 
