@@ -73,12 +73,12 @@ def _xla_settings(root: Path) -> dict[str, str]:
     out["perf.xla_rounds"] = str(x["rounds"])
     cores = x["environment"]["cpu_count"]
     out["perf.xla_busy"] = (
-        f"The load stayed above the {cores} cores throughout this run: the second device had no "
+        f"the load stayed above the {cores} cores throughout: the second device had no "
         "free core and single figures are disturbed, so read the ratios as rough."
         if min(loads) > cores
-        else "The load stayed below the core count during the run."
+        else "the load stayed below the core count."
         if max(loads) < cores
-        else "The load crossed the core count during the run, so read single figures as rough."
+        else "the load crossed the core count, so read single figures as rough."
     )
     sizes = [str(n) for n in x["sizes"]]
     head = ["setting", "devices", "one rollout", "its gradient (ms)"] + [

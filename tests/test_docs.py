@@ -325,6 +325,19 @@ def test_a_figure_mark_at_the_start_of_a_line_stays_inside_its_paragraph():
     assert "<p>" not in markdown.markdown(page).split("121")[1]  # what the hook prevents
 
 
+def test_no_inline_figure_mark_starts_a_line():
+    """A line starting with `<!--` opens a raw HTML block in Markdown, which would split the
+    paragraph on GitHub (the site drops the marks first); a mark whose value is a block (a
+    table: the value starts with a newline) may start a line."""
+    found = []
+    for page in [*sorted(DOCS.glob("*.md")), *sorted(DOCS.glob("studies/*.md"))]:
+        text = re.sub(r"^```.*?^```", "", page.read_text(encoding="utf-8"), flags=re.S | re.M)
+        for line in text.splitlines():
+            if re.match(r"<!--n:[a-z0-9_.]+-->[^\n]", line):
+                found.append(f"{page.relative_to(DOCS)}: {line[:60]}")
+    assert not found, "join these marks to the line before:\n" + "\n".join(found)
+
+
 def test_the_api_pages_show_examples_as_code_and_sphinx_roles_as_names():
     """docs/griffe_comments.py, which mkdocs.yml loads: flush usage examples become code blocks,
     Sphinx roles code spans, prose stays prose."""
