@@ -8,16 +8,27 @@ Each function returns `{key: text}` for the `<!--n:key-->...<!--/n-->` marks of 
 from __future__ import annotations
 
 import importlib
-import json
 import math
 from pathlib import Path
 
 _readme = importlib.import_module("render_readme")
-_sig, _thousands = _readme._sig, _readme._thousands
+_sig, _thousands, _json, _csv = _readme._sig, _readme._thousands, _readme._json, _readme._csv
+
+# the four laws' names as the pages print them
+LAW_NAMES = {"ndo_nftsm": "NDO-NFTSM", "ndo_erlsmc": "NDO-ERLSMC", "na_smc": "NA-SMC",
+             "ndo_pid": "NDO-PID"}  # fmt: skip
 
 
-def _json(root: Path, rel: str) -> dict:
-    return json.loads((root / rel).read_text(encoding="utf-8"))
+def _pct(x: float, digits: int = 1) -> str:
+    """A signed percentage: `0.012` -> `+1.2 %`."""
+    return f"{100 * x:+.{digits}f} %"
+
+
+def _e(x: float, digits: int = 3) -> str:
+    """`x` to `digits` significant figures in e-notation without `+` and leading zeros
+    (`8.50e3`, `1.7e-5`)."""
+    m, e = f"{float(x):.{digits - 1}e}".split("e")
+    return f"{m}e{int(e)}"
 
 
 def _load(uptime: str) -> str:

@@ -11,22 +11,11 @@ returns `{key: text}` for docs/render_pages.py. Standard library only.
 
 from __future__ import annotations
 
-import csv
 import importlib
-import json
 from pathlib import Path
 
-_readme = importlib.import_module("render_readme")
-_sig = _readme._sig
-
-
-def _json(root: Path, rel: str) -> dict:
-    return json.loads((root / rel).read_text(encoding="utf-8"))
-
-
-def _csv(root: Path, rel: str) -> list[dict]:
-    with open(root / rel, encoding="utf-8", newline="") as f:
-        return list(csv.DictReader(f))
+_f = importlib.import_module("figures")
+_sig, _json, _csv, _and, _e = _f._sig, _f._json, _f._csv, _f._and, _f._e
 
 
 def _by(rows: list[dict], key: str) -> dict[str, dict]:
@@ -35,27 +24,13 @@ def _by(rows: list[dict], key: str) -> dict[str, dict]:
 
 def _g(x: float, digits: int = 3) -> str:
     """`x` to `digits` significant figures, e-notation only below 1e-3 (`5.38e-4`, `0.107`)."""
-    x = float(x)
-    if x != 0 and abs(x) < 1e-3:
-        m, e = f"{x:.{digits - 1}e}".split("e")
-        return f"{m}e{int(e)}"
-    return f"{x:.{digits}g}"
-
-
-def _and(items: list[str]) -> str:
-    return ", ".join(items[:-1]) + f" and {items[-1]}" if len(items) > 1 else items[0]
+    return _sig(x, digits, e_below=1e-3)
 
 
 def _span(xs: list[float], fmt) -> str:
     """`lo-hi` of `xs` formatted by `fmt` (one value when they agree)."""
     lo, hi = fmt(min(xs)), fmt(max(xs))
     return lo if lo == hi else f"{lo}-{hi}"
-
-
-def _e(x: float, digits: int = 3) -> str:
-    """e-notation without `+` and leading zeros: `8.50e3`, `1.7e-5`."""
-    m, e = f"{float(x):.{digits - 1}e}".split("e")
-    return f"{m}e{int(e)}"
 
 
 def _cell(x: float, digits: int = 3) -> str:

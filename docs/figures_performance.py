@@ -183,12 +183,7 @@ def _throughput(root: Path) -> dict[str, str]:
     return out
 
 
-_LAW = {
-    "ndo_nftsm": "NDO-NFTSM",
-    "ndo_pid": "NDO-PID",
-    "ndo_erlsmc": "NDO-ERLSMC",
-    "na_smc": "NA-SMC",
-}
+_LAW = _f.LAW_NAMES
 
 
 def _gradients(root: Path) -> dict[str, str]:

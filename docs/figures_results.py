@@ -11,7 +11,7 @@ import re
 from pathlib import Path
 
 _p = importlib.import_module("figures_pages")
-_readme = _p._readme
+_readme = importlib.import_module("render_readme")
 _json, _csv, _by, _cell, _e, _span, _and = (
     _p._json,
     _p._csv,

@@ -29,8 +29,8 @@ def _range(xs, digits: int = 1, unit: str = "") -> str:
 
 
 def _e(x: float, digits: int = 1) -> str:
-    """`x` in e-notation without the exponent's leading zero (`1e-5`, `3.5e-5`)."""
-    return re.sub(r"e([-+])0*(\d)", r"e\1\2", f"{x:.{digits}e}").replace("e+", "e")
+    """`x` in e-notation with `digits` decimals, no exponent's leading zero (`1e-5`, `3.5e-5`)."""
+    return _f._e(x, digits + 1)
 
 
 def _block(head: list[str], rows: list[list[str]]) -> str:

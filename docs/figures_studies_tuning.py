@@ -17,11 +17,7 @@ import statistics
 from pathlib import Path
 
 _figures = importlib.import_module("figures")
-_json, _table, _and = _figures._json, _figures._table, _figures._and
-
-
-def _pct(x: float, digits: int = 1) -> str:
-    return f"{100 * x:+.{digits}f} %"
+_json, _table, _and, _pct = _figures._json, _figures._table, _figures._and, _figures._pct
 
 
 def _range(values, fmt) -> str:
@@ -103,12 +99,7 @@ def _old_box_faces(root: Path) -> dict[str, str]:
 # --- docs/studies/tuning.md: refinement vs PSO at equal wall time (refine_walltime.json) ---
 
 
-_CTRL = {
-    "ndo_nftsm": "NDO-NFTSM, `phi = 0`",
-    "ndo_erlsmc": "NDO-ERLSMC",
-    "na_smc": "NA-SMC",
-    "ndo_pid": "NDO-PID",
-}
+_CTRL = {**_figures.LAW_NAMES, "ndo_nftsm": "NDO-NFTSM, `phi = 0`"}
 
 
 def _refine_walltime(root: Path) -> dict[str, str]:
@@ -180,8 +171,7 @@ def _refine_walltime(root: Path) -> dict[str, str]:
 # --- docs/studies/per_joint.md (per_joint*.json, benchmarks/per_joint.py) ----------------
 
 
-_NAMES = {"ndo_nftsm": "NDO-NFTSM", "ndo_erlsmc": "NDO-ERLSMC", "na_smc": "NA-SMC",
-          "ndo_pid": "NDO-PID"}  # fmt: skip
+_NAMES = _figures.LAW_NAMES
 
 
 def _g(x: float, digits: int = 4) -> str:

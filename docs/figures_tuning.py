@@ -10,7 +10,7 @@ import importlib
 from pathlib import Path
 
 _figures = importlib.import_module("figures")
-_json, _table = _figures._json, _figures._table
+_json, _table, _pct = _figures._json, _figures._table, _figures._pct
 
 
 def _per_joint(root: Path) -> dict[str, str]:
@@ -62,10 +62,6 @@ def _per_joint(root: Path) -> dict[str, str]:
             f"median {s['median_wall_refined_s']:.0f} s vs {s['median_wall_alone_s']:.0f} s"
         )
     return out
-
-
-def _pct(x: float) -> str:
-    return f"{100 * x:+.1f} %"
 
 
 def _per_joint_reruns(root: Path) -> dict[str, str]:

@@ -34,10 +34,10 @@ def _csv(root: Path, rel: str) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def _sig(x: float, digits: int = 2) -> str:
-    """`x` to `digits` significant figures; below 0.01 in e-notation (`4.0e-4`)."""
+def _sig(x: float, digits: int = 2, e_below: float = 1e-2) -> str:
+    """`x` to `digits` significant figures; below `e_below` in e-notation (`4.0e-4`)."""
     x = float(x)
-    if x != 0.0 and abs(x) < 1e-2:
+    if x != 0.0 and abs(x) < e_below:
         mantissa, exponent = f"{x:.{digits - 1}e}".split("e")
         return f"{mantissa}e{int(exponent)}"
     return f"{x:.{digits}g}"
